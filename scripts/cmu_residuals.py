@@ -5,7 +5,9 @@ Imports every walk in ``bvh/`` and ``asf_amc/`` of the CMU folder with the defau
 A walk the importer refuses is imported again with ``--min-cycles 1`` (and the refusal shown), so
 that every walk has a figure.
 
-Run: ``.venv/bin/python scripts/cmu_residuals.py [--cmu /work/shared/reference/cmu]``
+Run: ``.venv/bin/python scripts/cmu_residuals.py --cmu CMU_DIR``, with CMU_DIR a folder holding
+``bvh/*.bvh`` and ``asf_amc/*.asf``/``*.amc`` walks of the CMU Graphics Lab Motion Capture Database
+(your own copy; see its terms of use).
 """
 
 from __future__ import annotations
@@ -21,12 +23,15 @@ from stimuli.importers import MocapImportError, import_walk
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cmu", default="/work/shared/reference/cmu")
+    parser.add_argument("--cmu", required=True, metavar="CMU_DIR",
+                        help="folder with bvh/ and asf_amc/ walks of the CMU database")
     args = parser.parse_args()
     logging.basicConfig(level=logging.ERROR)
     cmu = Path(args.cmu)
     files = [("bvh", f) for f in sorted((cmu / "bvh").glob("*.bvh"))]
     files += [("amc", f) for f in sorted((cmu / "asf_amc").glob("*.amc"))]
+    if not files:
+        parser.error(f"--cmu {cmu}: no walks there (expected bvh/*.bvh or asf_amc/*.amc)")
     print("| walk | format | frames in | frames kept | cycles | gait Hz | speed m/s | turn ° "
           "| residual power | note |")
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -60,12 +60,15 @@ def main() -> None:
     cmu = Path(args.cmu)
     files = [("bvh", f) for f in sorted((cmu / "bvh").glob("*.bvh"))]
     files += [("amc", f) for f in sorted((cmu / "asf_amc").glob("*.amc"))]
+    if not files:
+        parser.error(f"--cmu {cmu}: no walks there (expected bvh/*.bvh or asf_amc/*.amc)")
     trials, left_out = [], []
     for fmt, path in files:
         try:
             walker, _ = import_walk(fmt, path)
         except MocapImportError as err:
-            left_out.append(f"{path.name}: {err}")
+            # the reason without the folder it was read from (the JSON is committed and shipped)
+            left_out.append(f"{path.name}: {str(err).removeprefix(f'{path}: ')}")
             continue
         subject = path.stem.split("_")[0]
         trials.append(entry(walker, path.stem, subject, False))

@@ -208,6 +208,10 @@ def _phase_shift(coefficients: np.ndarray, phi: float) -> np.ndarray:
     return out
 
 
+phase_shift = _phase_shift
+"""Public name of :func:`_phase_shift`, for other modules (the BMWalker.js importer)."""
+
+
 def _reference_amplitude(coefficients: np.ndarray) -> tuple[float, float]:
     right, left, axis = PHASE_REFERENCE
     diff = coefficients[:, JOINT_INDEX[right], axis] - coefficients[:, JOINT_INDEX[left], axis]

@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -303,3 +306,28 @@ def test_phase_coherence_of_planted_phases(rng):
     phases = rng.uniform(0, 2 * math.pi, 200)  # scattered phases
     c[:, 3, J["pelvis"], 2], c[:, 4, J["pelvis"], 2] = np.sin(phases), np.cos(phases)
     assert phase_coherence(c, "pelvis", 2, 2) < 0.2
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("script", ["cmu_residuals.py", "extract_cmu_gait.py"])
+def test_cmu_scripts_need_a_folder_of_walks(script, tmp_path):
+    """The CMU walks are the user's own copy: no default folder, and an empty one is named."""
+    command = [sys.executable, str(ROOT / "scripts" / script)]
+    missing = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert missing.returncode == 2 and "the following arguments are required: --cmu" in missing.stderr
+    empty = subprocess.run([*command, "--cmu", str(tmp_path)], capture_output=True, text=True,
+                           cwd=tmp_path)
+    assert empty.returncode == 2
+    assert f"--cmu {tmp_path}: no walks there (expected bvh/*.bvh or asf_amc/*.amc)" in empty.stderr
+
+
+def test_no_script_or_shipped_file_names_a_folder_of_this_machine():
+    """Scripts, code and shipped data name no machine path (e.g. where the CMU walks were read)."""
+    suffixes = {".py", ".json", ".js", ".html", ".toml", ".md", ".txt", ".css"}
+    for folder in ("scripts", "stimuli", "experiment", "analysis", "benchmarks", "eigenwalkers"):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix in suffixes and path.is_file():
+                text = path.read_text(encoding="utf-8")
+                assert "/work/" not in text and "/home/" not in text, path

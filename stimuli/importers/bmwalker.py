@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import read_text, write_text
-from ..linear import _phase_shift
+from ..linear import phase_shift
 from ..skeleton import JOINT_INDEX, N_JOINTS
 from ..vector import N_POSITION_VALUES, OMEGA_INDEX, OMEGA_SCALE, VECTOR_LENGTH
 from .errors import MocapImportError
@@ -279,7 +279,7 @@ def convert_bmwalker(arrays: dict[str, np.ndarray], where: str = "BMWalker data"
 
     def vector(coefficients: np.ndarray, omega_scaled: float) -> np.ndarray:
         out = np.empty(VECTOR_LENGTH)
-        out[:N_POSITION_VALUES] = _centre(_phase_shift(coefficients, phi)).ravel()
+        out[:N_POSITION_VALUES] = _centre(phase_shift(coefficients, phi)).ravel()
         out[OMEGA_INDEX] = omega_scaled
         return out
 
