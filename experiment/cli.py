@@ -175,13 +175,20 @@ def cmd_export_bids(args: argparse.Namespace) -> int:
 
 def cmd_export_online(args: argparse.Namespace) -> int:
     from .online.export import export_study
+    from .online.participants import ParticipantMapError, read_participant_map
     from .online.study import build_study
 
     settings = load_settings(args.settings)
     schedule = read_schedule(args.schedule)
     walker_set = read_walker_set(args.walkers)
+    participants = None
+    if args.participants is not None:
+        try:
+            participants = read_participant_map(args.participants, (r.observer for r in schedule))
+        except ParticipantMapError as err:
+            raise CommandError(f"--participants {err}") from None
     try:
-        study = build_study(schedule, walker_set, args.walkers, settings)
+        study = build_study(schedule, walker_set, args.walkers, settings, participants)
     except ValueError as err:
         raise CommandError(f"--schedule {args.schedule}: {err}") from None
     try:
@@ -194,6 +201,9 @@ def cmd_export_online(args: argparse.Namespace) -> int:
           f"{len(study['sessions'])} session(s) of {len(walker_set)} walkers{simulated}")
     print(f"open {out / 'index.html'}?observer={study['observers'][0]} in a browser, or put the "
           f"folder on a web host or JATOS ({out / 'README.txt'} says how)")
+    if participants is not None:
+        print(f"{len(participants)} Prolific participant(s) mapped to their observers: give "
+              "Prolific the link .../index.html?PROLIFIC_PID={{%PROLIFIC_PID%}}")
     return 0
 
 
@@ -276,6 +286,10 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
     export.add_argument("--walkers", required=True, metavar="SET_DIR", help="walker set folder")
     export.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder")
     export.add_argument("--settings", metavar="TOML", help="settings overriding the defaults")
+    export.add_argument("--participants", metavar="CSV",
+                        help="for a static host with Prolific: PROLIFIC_PID,observer, one row per "
+                             "participant (the page takes the row of the PROLIFIC_PID in its "
+                             "link; it carries only their SHA-256 digests)")
     export.set_defaults(func=cmd_export_online)
 
     imp = commands.add_parser(

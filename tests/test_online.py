@@ -373,25 +373,40 @@ def test_a_person_clicks_after_the_walker_and_a_trial_times_out(tmp_path, chromi
     assert trials[1]["rating"] is None and trials[1]["rt_s"] is None and trials[1]["n_clicks"] == 0
 
 
+# What the page uses of jatos.js, as its reference documents it (jatos.org, "jatos.js Reference",
+# 3.9.x): jatos.onLoad(callback) calls back once initialised; jatos.urlQueryParameters holds the
+# query parameters of the link that started the study; jatos.workerId; jatos.appendResultData(text)
+# appends to the component's result data and returns a Promise; jatos.batchSession.get(name) reads
+# the local copy (undefined for a missing name); jatos.batchSession.set(name, value) returns a
+# Promise, rejected when another participant's patch came first (batch-session versioning, on by
+# default); jatos.endStudy(successful, message) ends the study (and shows its end page).
 JATOS_STUB = """
 window.__jatos = {data: [], batch: {eigenwalkers_observers: {"someone-else": "01"}},
-                  conflicts: 1, ended: false};
+                  conflicts: 1, ended: null};
 window.jatos = {
   workerId: 4711,
   urlQueryParameters: {PROLIFIC_PID: "5f0c0ffee0000000000000aa", simulate: "1"},  // the study link's
   onLoad(f) { setTimeout(f, 0); },
-  appendResultData(text) { window.__jatos.data.push(text); return Promise.resolve(); },
+  appendResultData(text) {
+    if (typeof text !== "string") return Promise.reject(new Error("the page sends text"));
+    window.__jatos.data.push(text); return Promise.resolve();
+  },
   batchSession: {
-    get(key) { return JSON.parse(JSON.stringify(window.__jatos.batch[key] ?? null)); },
-    set(key, value) {  // the first write loses a race against another participant
+    get(name) {
+      const value = window.__jatos.batch[name];
+      return value === undefined ? undefined : JSON.parse(JSON.stringify(value));
+    },
+    set(name, value) {  // the first write loses a race against another participant
       if (window.__jatos.conflicts-- > 0) {
-        window.__jatos.batch[key] = {...window.__jatos.batch[key], "third": "02"};
-        return Promise.reject(new Error("conflict"));
+        window.__jatos.batch[name] = {...window.__jatos.batch[name], "third": "02"};
+        return Promise.reject(new Error("batch session version conflict"));
       }
-      window.__jatos.batch[key] = value; return Promise.resolve();
+      window.__jatos.batch[name] = JSON.parse(JSON.stringify(value)); return Promise.resolve();
     },
   },
-  endStudy() { window.__jatos.ended = true; return Promise.resolve(); },
+  endStudy(successful, message) {
+    window.__jatos.ended = [successful, message]; return Promise.resolve();
+  },
 };
 """
 
@@ -413,6 +428,7 @@ def test_under_jatos_the_next_free_row_is_handed_out_and_every_trial_sent(tmp_pa
     page.wait_for_function("window.__jatos.ended")
     jatos = page.evaluate("window.__jatos")
     context.close()
+    assert jatos["ended"] == [True, "finished"]
     # "01" was taken before, "02" by the participant who won the race: this one gets "03".
     assert jatos["batch"]["eigenwalkers_observers"]["5f0c0ffee0000000000000aa"] == "03"
     lines = [json.loads(text) for text in jatos["data"]]
@@ -703,3 +719,88 @@ def test_import_waits_for_no_sitting_of_the_same_observer(study, tmp_path, capsy
         holder.stdin.close()
         holder.wait(timeout=10)
     assert _import(study, [results], data_dir) == 0
+
+
+# -- Prolific on a static host: the lab's list of participants ------------------------------------
+PIDS = ("5f0c0ffee0000000000000aa", "60aa11bb22cc33dd44ee55ff")
+
+
+def _export_with_participants(tmp_path, table, *extra_args):
+    walkers = make_walker_folder(tmp_path / "walkers", 4)
+    schedule = make_schedule_file(tmp_path / "s.csv", 2, viewpoints=(0,))
+    settings_path = write_toml(tmp_path / "t.toml", FAST.replace("blank_s = 0.6", "blank_s = 0.1")
+                               + "[design]\nviewpoints_deg = [0]\n")
+    participants = tmp_path / "participants.csv"
+    participants.write_text(table)
+    out = tmp_path / "export"
+    status = experiment_main(["export-online", "--schedule", str(schedule), "--walkers",
+                              str(walkers), "--settings", str(settings_path), "--out", str(out),
+                              "--participants", str(participants), *extra_args])
+    return status, out, participants
+
+
+@browser_test
+def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys):
+    status, out, _ = _export_with_participants(
+        tmp_path, f"PROLIFIC_PID,observer\n{PIDS[0]},02\n{PIDS[1]},01\n")
+    assert status == 0
+    assert "2 Prolific participant(s) mapped to their observers" in capsys.readouterr().out
+    data = (out / "study-data.js").read_text()
+    assert PIDS[0] not in data and PIDS[1] not in data  # only their digests are public
+    document = _study_document(out)
+    digest = hashlib.sha256(f"{document['study_id']}:{PIDS[0]}".encode()).hexdigest()
+    assert document["participants"]["observers"][digest] == "02"
+
+    context = chromium.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto(out.as_uri() + f"/index.html?PROLIFIC_PID={PIDS[0]}&STUDY_ID=x&simulate=1")
+    assert _wait_done(page) == "1"
+    records = _records(page)
+    assert {r["observer"] for r in records} == {"02"}
+    assert records[0]["prolific_pid"] == PIDS[0] and records[0]["under_jatos"] is False
+    page.goto(out.as_uri() + "/index.html?PROLIFIC_PID=someone-not-listed&simulate=1")
+    assert _wait_done(page) == "error"
+    assert ("Your Prolific ID (someone-not-listed) is not on this study's list of participants"
+            in page.locator(".ew-error").inner_text())
+    context.close()
+
+
+@browser_test
+def test_a_prolific_link_without_a_list_or_jatos_is_told_why(study, chromium):
+    context = chromium.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto((study["out"] / "index.html").as_uri() + f"?PROLIFIC_PID={PIDS[0]}")
+    assert _wait_done(page) == "error"
+    text = page.locator(".ew-error").inner_text()
+    context.close()
+    assert "exported without a list of Prolific participants (export-online --participants)" in text
+    assert "does not run under JATOS" in text
+
+
+@pytest.mark.parametrize("table, message", [
+    ("pid,observer\nx,01\n", "line 1: the header must be PROLIFIC_PID,observer, not 'pid,observer'"),
+    ("", "line 1: the header must be PROLIFIC_PID,observer, not 'an empty file'"),
+    ("PROLIFIC_PID,observer\n", "no participants (one row per participant after the header"),
+    ("PROLIFIC_PID,observer\nx,07\n", "line 2: observer '07' is not in the schedule (its "
+                                      "observers: 01, 02)"),
+    ("PROLIFIC_PID,observer\nx,01\ny\n", "line 3: needs a Prolific ID and an observer id"),
+    ("PROLIFIC_PID,observer\nx,01\n,02\n", "line 3: needs a Prolific ID and an observer id"),
+    ("PROLIFIC_PID,observer\nx,01\nx,02\n", "line 3: Prolific ID 'x' is given twice (line 2 too)"),
+    ("PROLIFIC_PID,observer\nx,01\n\ny,01\n",
+     "line 4: observer '01' is given to two participants ('x' on line 2 and 'y'); each schedule "
+     "row is one person"),
+])
+def test_a_participant_list_that_cannot_be_used_is_refused(tmp_path, capsys, table, message):
+    status, out, participants = _export_with_participants(tmp_path, table)
+    err = capsys.readouterr().err
+    assert status == 1 and f"error: --participants {participants}" in err and message in err
+    assert not out.exists()
+
+
+def test_a_missing_participant_list_is_named(tmp_path, capsys):
+    status, out, participants = _export_with_participants(tmp_path, "")
+    participants.unlink()
+    assert experiment_main(["export-online", "--schedule", str(tmp_path / "s.csv"), "--walkers",
+                            str(tmp_path / "walkers"), "--out", str(out), "--participants",
+                            str(participants)]) == 1
+    assert f"error: --participants {participants}: file not found" in capsys.readouterr().err

@@ -8,6 +8,7 @@ Everything the browser shows follows from the same inputs as ``python -m experim
 - every walker linearised once (:func:`stimuli.linear.fit_walker`, as the lab window does), as
   its 226-number walker vector; the page draws it with the shared walker module;
 - the settings (procedure, stimulus, buttons, colours and the ``[online]`` section);
+- optionally, Prolific participants mapped to observers (:mod:`.participants`), for a static host;
 - for pilots with ``?simulate=1``, the simulated observer's clicks of every trial
   (:class:`experiment.observer.SimulatedObserver`, the lab's), when the walker set has the trait
   it needs.
@@ -42,6 +43,7 @@ from ..plan import plan_session
 from ..runner import check_viewpoints
 from ..settings import Settings
 from ..stimulus import walker_height_mm
+from .participants import participant_table
 from .records import RECORD_FIELDS
 
 logger = logging.getLogger(__name__)
@@ -90,7 +92,7 @@ def _simulated_clicks(rows: Sequence[ScheduleRow], plans, walker_set: WalkerSet,
 
 
 def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir: Path | str,
-                settings: Settings) -> dict:
+                settings: Settings, participants: dict[str, str] | None = None) -> dict:
     """The study document the page runs (see the module docstring).
 
     Parameters
@@ -101,6 +103,10 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
     set_dir : path-like
         The walker set's folder (checksums, ``latent_traits.csv`` for the simulated observer).
     settings : Settings
+    participants : dict of str to str, optional
+        Prolific ID to observer id, for a static host
+        (:func:`experiment.online.participants.read_participant_map`); the page carries only
+        their digests. It does not change ``study_id``.
 
     Returns
     -------
@@ -119,6 +125,7 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
     reference = None if settings.stimulus.scale_each_walker else sum(heights) / len(heights)
     checksums = walker_set_checksums(walker_set, set_dir)
     clicks = _simulated_clicks(rows, plans, walker_set, set_dir, settings)
+    study_id = compute_study_id(schedule, settings, checksums)
     sessions = []
     for k, (row, plan) in enumerate(zip(rows, plans)):
         sessions.append({**row.to_dict(), "first_on_left": plan.first_on_left,
@@ -127,7 +134,7 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
     return {
         "format": STUDY_FORMAT,
         "version": STUDY_VERSION,
-        "study_id": compute_study_id(schedule, settings, checksums),
+        "study_id": study_id,
         "software_version": __version__,
         "walker_set": checksums,
         "joints": list(JOINTS),
@@ -138,4 +145,5 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
         "sessions": sessions,
         "walkers": {walker_id: [float(x) for x in v] for walker_id, v in vectors.items()},
         "record_fields": list(RECORD_FIELDS),
+        "participants": None if participants is None else participant_table(study_id, participants),
     }

@@ -1,7 +1,8 @@
 // eigenwalkers online study: the lab's sessions in jsPsych 8 (see experiment/online/__init__.py).
 //
-// 1. The observer: ?observer=ID (a schedule id); under JATOS without one, the next free schedule
-//    row, handed out once per participant (Prolific's PROLIFIC_PID, else JATOS's worker id) through
+// 1. The observer: ?observer=ID (a schedule id); else Prolific's PROLIFIC_PID looked up in the
+//    lab's list (export-online --participants, for a static host); else under JATOS the next free
+//    schedule row, handed out once per participant (PROLIFIC_PID, else JATOS's worker id) through
 //    the batch session, so that two participants never get the same row.
 // 2. Trials already recorded in this browser (localStorage) are skipped: a reload resumes at the
 //    next trial, and first offers the records as a download.
@@ -77,6 +78,16 @@
   }
 
   // -- the observer ---------------------------------------------------------------------------
+  // The page carries sha256(study_id:PROLIFIC_PID) of each listed participant, not the IDs
+  // (experiment/online/participants.py); crypto.subtle needs https://, localhost or a file URL.
+  async function sha256Hex(text) {
+    if (!window.crypto || !window.crypto.subtle) {
+      throw new UserError("This page must be opened over https:// to check your Prolific ID. " +
+        "Please write to the researcher.");
+    }
+    const bytes = await window.crypto.subtle.digest("SHA-256", new TextEncoder().encode(text));
+    return Array.from(new Uint8Array(bytes), b => b.toString(16).padStart(2, "0")).join("");
+  }
   async function chooseObserver() {
     const given = param("observer");
     if (given !== null) {
@@ -86,7 +97,21 @@
       }
       return given;
     }
-    const participant = param("PROLIFIC_PID") || (jatos ? String(jatos.workerId) : null);
+    const pid = param("PROLIFIC_PID");
+    if (pid && STUDY.participants) {  // export-online --participants: the lab's list
+      const observer = STUDY.participants.observers[await sha256Hex(`${STUDY.study_id}:${pid}`)];
+      if (observer === undefined) {
+        throw new UserError(`Your Prolific ID (${pid}) is not on this study's list of ` +
+          "participants. Please return the study on Prolific, or write to the researcher.");
+      }
+      return observer;
+    }
+    const participant = pid || (jatos ? String(jatos.workerId) : null);
+    if (!jatos && pid) {
+      throw new UserError("This study cannot give you a place: it was exported without a list " +
+        "of Prolific participants (export-online --participants) and it does not run under " +
+        "JATOS. Please write to the researcher.");
+    }
     if (!jatos || !participant) {
       throw new UserError("This link does not say who you are: it needs ?observer=ID (one of " +
         `${STUDY.observers.join(", ")}), or the study must run under JATOS.`);
