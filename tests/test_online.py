@@ -750,6 +750,9 @@ def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys
     document = _study_document(out)
     digest = hashlib.sha256(f"{document['study_id']}:{PIDS[0]}".encode()).hexdigest()
     assert document["participants"]["observers"][digest] == "02"
+    readme = (out / "README.txt").read_text()
+    assert "index.html?PROLIFIC_PID={{%PROLIFIC_PID%}}" in readme
+    assert "This export lists 2 participant(s)." in readme
 
     context = chromium.new_context(viewport=VIEWPORT)
     page = context.new_page()
@@ -804,3 +807,19 @@ def test_a_missing_participant_list_is_named(tmp_path, capsys):
                             str(tmp_path / "walkers"), "--out", str(out), "--participants",
                             str(participants)]) == 1
     assert f"error: --participants {participants}: file not found" in capsys.readouterr().err
+
+
+def test_import_refuses_two_prolific_participants_on_one_row(study, tmp_path, capsys):
+    first = _write_lines(tmp_path / "a.txt", _fake_results(
+        study, session=1, changes={(0, "prolific_pid"): PIDS[0]}))
+    second = _write_lines(tmp_path / "b.txt", _fake_results(
+        study, session=2, changes={(0, "prolific_pid"): PIDS[1]}))
+    assert _import(study, [first, second], tmp_path / "data") == 1
+    err = capsys.readouterr().err
+    assert (f"observer 01's sittings come from 2 Prolific participants ({PIDS[0]} in {first}, "
+            f"{PIDS[1]} in {second}): one schedule row is one person, so nothing was written") in err
+    assert not (tmp_path / "data").exists() or not any((tmp_path / "data").rglob("*.csv"))
+    # the same participant in both files is one person
+    second = _write_lines(tmp_path / "b.txt", _fake_results(
+        study, session=2, changes={(0, "prolific_pid"): PIDS[0]}))
+    assert _import(study, [first, second], tmp_path / "data") == 0

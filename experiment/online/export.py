@@ -50,6 +50,10 @@ Run it
   a link without one (e.g. a Prolific link with PROLIFIC_PID) takes the next free row, handed out
   once per participant through the batch session (use one batch per study). Set the study's end
   redirect to Prolific's completion URL if you recruit there.
+- With Prolific on a static host (no JATOS): export with --participants LIST.csv (PROLIFIC_PID,
+  observer) and give Prolific the link .../index.html?PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}; each
+  listed participant gets their row, anyone else is told they are not on the list. The page
+  holds only digests of the IDs. {participants}
 - ?simulate=1 lets a simulated observer answer (pilot runs; its rows are marked simulated).
 
 Get the results back
@@ -96,7 +100,10 @@ def export_study(out: Path | str, study: dict) -> Path:
             study_id=study["study_id"], n_observers=len(study["observers"]),
             n_sessions=len(sessions), set_name=study["walker_set"]["name"],
             n_walkers=study["walker_set"]["n_walkers"], version=study["software_version"],
-            observers=", ".join(study["observers"])), encoding="utf-8")
+            observers=", ".join(study["observers"]),
+            participants=("This export has no list." if study.get("participants") is None else
+                          f"This export lists {len(study['participants']['observers'])} "
+                          "participant(s).")), encoding="utf-8")
 
     write_folder(out, write, what="the online study")  # whole or not at all (stimuli.outputs)
     logger.info("Wrote the online study %s into %s", study["study_id"], out)

@@ -15,9 +15,10 @@ For every (observer, session) in the results:
    the browser, the measured refresh and the pixels per degree with how they were found (virtual
    chinrest figures or the settings), and its ``frame_timing`` the lab's frame-timing summary
    (pacing ``requestAnimationFrame``). A Prolific id stays in the raw results: the session files
-   name the observer by the schedule's id only. Trials 1 … k are written; if trial k + 1 is
-   missing from the results, the later ones are reported and not written (a session file holds
-   its trials in order).
+   name the observer by the schedule's id only. The sittings of one observer must all come from
+   one Prolific participant (or none): two people on one schedule row are refused. Trials 1 … k
+   are written; if trial k + 1 is missing from the results, the later ones are reported and not
+   written (a session file holds its trials in order).
 
 Nothing is written until every session has been checked, and a session file that exists is never
 touched: its session is refused, with a note to import into a new ``--data-dir``. The observer's
@@ -256,6 +257,7 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
     study_id = compute_study_id(schedule, settings, checksums)
     n_buttons = settings.buttons.n_buttons
     sessions: dict[tuple[str, int], _Session] = {}
+    participants: dict[str, dict[str, Path | str]] = {}  # observer: Prolific ID -> first file
     n_records = 0
     for path in results:
         for raw in read_results(path):
@@ -270,6 +272,15 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
                     _fail(record, "observer", str(err))
                 sessions[key] = _Session(plan_session(row, walker_set.ids))
             sessions[key].add(record)
+            if record.get("type") == "sitting" and record.get("prolific_pid"):
+                participants.setdefault(key[0], {}).setdefault(str(record["prolific_pid"]), path)
+    for observer, ids in participants.items():
+        if len(ids) > 1:
+            raise OnlineImportError(
+                f"observer {observer}'s sittings come from {len(ids)} Prolific participants "
+                f"({', '.join(f'{pid} in {where}' for pid, where in ids.items())}): one schedule "
+                "row is one person, so nothing was written. Import each person's results into "
+                "its own --data-dir, and give the second person a free row next time.")
     if not any(s.trials for s in sessions.values()):
         raise OnlineImportError(f"No trial records in {', '.join(map(str, results))} "
                                 f"({n_records} records); nothing was written.")
