@@ -8,11 +8,14 @@ Timings are short (0.5 s walkers) so that a whole observer takes seconds.
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
+import http.server
 import json
 import math
 import os
 import re
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -754,18 +757,27 @@ def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys
     assert "index.html?PROLIFIC_PID={{%PROLIFIC_PID%}}" in readme
     assert "This export lists 2 participant(s)." in readme
 
-    context = chromium.new_context(viewport=VIEWPORT)
-    page = context.new_page()
-    page.goto(out.as_uri() + f"/index.html?PROLIFIC_PID={PIDS[0]}&STUDY_ID=x&simulate=1")
-    assert _wait_done(page) == "1"
-    records = _records(page)
+    # a static web host: the folder served as it is, by a plain HTTP server on this machine
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(out))
+    handler.log_message = lambda *args: None
+    with http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler) as server:
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        base = f"http://127.0.0.1:{server.server_address[1]}/index.html"
+        context = chromium.new_context(viewport=VIEWPORT)
+        page = context.new_page()
+        page.goto(f"{base}?PROLIFIC_PID={PIDS[0]}&STUDY_ID=x&SESSION_ID=y&simulate=1")
+        assert _wait_done(page) == "1"
+        records = _records(page)
+        page.goto(f"{base}?PROLIFIC_PID=someone-not-listed&simulate=1")
+        assert _wait_done(page) == "error"
+        refusal = page.locator(".ew-error").inner_text()
+        context.close()
+        server.shutdown()
     assert {r["observer"] for r in records} == {"02"}
     assert records[0]["prolific_pid"] == PIDS[0] and records[0]["under_jatos"] is False
-    page.goto(out.as_uri() + "/index.html?PROLIFIC_PID=someone-not-listed&simulate=1")
-    assert _wait_done(page) == "error"
+    assert [r["type"] for r in records] == ["sitting"] + ["trial"] * 4
     assert ("Your Prolific ID (someone-not-listed) is not on this study's list of participants"
-            in page.locator(".ew-error").inner_text())
-    context.close()
+            in refusal)
 
 
 @browser_test
