@@ -174,9 +174,11 @@ def cmd_export_bids(args: argparse.Namespace) -> int:
 
 
 def cmd_export_online(args: argparse.Namespace) -> int:
+    from stimuli.checks import ParameterError
+
     from .online.export import export_study
     from .online.participants import ParticipantMapError, read_participant_map
-    from .online.study import build_study
+    from .online.study import build_study, check_completion_url
 
     settings = load_settings(args.settings)
     schedule = read_schedule(args.schedule)
@@ -188,7 +190,12 @@ def cmd_export_online(args: argparse.Namespace) -> int:
         except ParticipantMapError as err:
             raise CommandError(f"--participants {err}") from None
     try:
-        study = build_study(schedule, walker_set, args.walkers, settings, participants)
+        check_completion_url(args.completion_url)
+    except ParameterError as err:
+        raise CommandError(err.naming("--completion-url")) from None
+    try:
+        study = build_study(schedule, walker_set, args.walkers, settings, participants,
+                            args.completion_url)
     except ValueError as err:
         raise CommandError(f"--schedule {args.schedule}: {err}") from None
     try:
@@ -290,6 +297,9 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                         help="for a static host with Prolific: PROLIFIC_PID,observer, one row per "
                              "participant (the page takes the row of the PROLIFIC_PID in its "
                              "link; it carries only their SHA-256 digests)")
+    export.add_argument("--completion-url", metavar="URL",
+                        help="off JATOS, the end screen's link back to the recruiter after the "
+                             "download, e.g. https://app.prolific.com/submissions/complete?cc=CODE")
     export.set_defaults(func=cmd_export_online)
 
     imp = commands.add_parser(

@@ -726,6 +726,7 @@ def test_import_waits_for_no_sitting_of_the_same_observer(study, tmp_path, capsy
 
 # -- Prolific on a static host: the lab's list of participants ------------------------------------
 PIDS = ("5f0c0ffee0000000000000aa", "60aa11bb22cc33dd44ee55ff")
+COMPLETION = "https://app.prolific.com/submissions/complete?cc=C1A2B3C4"
 
 
 def _export_with_participants(tmp_path, table, *extra_args):
@@ -745,7 +746,8 @@ def _export_with_participants(tmp_path, table, *extra_args):
 @browser_test
 def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys):
     status, out, _ = _export_with_participants(
-        tmp_path, f"PROLIFIC_PID,observer\n{PIDS[0]},02\n{PIDS[1]},01\n")
+        tmp_path, f"PROLIFIC_PID,observer\n{PIDS[0]},02\n{PIDS[1]},01\n",
+        "--completion-url", COMPLETION)
     assert status == 0
     assert "2 Prolific participant(s) mapped to their observers" in capsys.readouterr().out
     data = (out / "study-data.js").read_text()
@@ -768,6 +770,8 @@ def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys
         page.goto(f"{base}?PROLIFIC_PID={PIDS[0]}&STUDY_ID=x&SESSION_ID=y&simulate=1")
         assert _wait_done(page) == "1"
         records = _records(page)
+        back = page.locator("a.ew-complete")
+        link = back.get_attribute("href"), back.inner_text()
         page.goto(f"{base}?PROLIFIC_PID=someone-not-listed&simulate=1")
         assert _wait_done(page) == "error"
         refusal = page.locator(".ew-error").inner_text()
@@ -776,6 +780,7 @@ def test_a_prolific_link_takes_the_row_the_lab_listed(tmp_path, chromium, capsys
     assert {r["observer"] for r in records} == {"02"}
     assert records[0]["prolific_pid"] == PIDS[0] and records[0]["under_jatos"] is False
     assert [r["type"] for r in records] == ["sitting"] + ["trial"] * 4
+    assert link == (COMPLETION, "Then return to Prolific to complete your submission")
     assert ("Your Prolific ID (someone-not-listed) is not on this study's list of participants"
             in refusal)
 
@@ -835,3 +840,12 @@ def test_import_refuses_two_prolific_participants_on_one_row(study, tmp_path, ca
     second = _write_lines(tmp_path / "b.txt", _fake_results(
         study, session=2, changes={(0, "prolific_pid"): PIDS[0]}))
     assert _import(study, [first, second], tmp_path / "data") == 0
+
+
+@pytest.mark.parametrize("url", ["http://app.prolific.com/x", "app.prolific.com", "https://a b"])
+def test_a_completion_link_that_is_not_https_is_refused(tmp_path, capsys, url):
+    status, out, _ = _export_with_participants(tmp_path, "PROLIFIC_PID,observer\nx,01\n",
+                                               "--completion-url", url)
+    assert status == 1 and not out.exists()
+    assert (f"error: --completion-url must be an https:// address (such as Prolific's "
+            f"completion link), but got {url!r}.") in capsys.readouterr().err

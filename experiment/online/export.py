@@ -53,7 +53,9 @@ Run it
 - With Prolific on a static host (no JATOS): export with --participants LIST.csv (PROLIFIC_PID,
   observer) and give Prolific the link .../index.html?PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}; each
   listed participant gets their row, anyone else is told they are not on the list. The page
-  holds only digests of the IDs. {participants}
+  holds only digests of the IDs. {participants} The answers stay in the participant's browser:
+  the end screen asks them to download the file and send it to you, then (with
+  --completion-url) links back to Prolific.
 - ?simulate=1 lets a simulated observer answer (pilot runs; its rows are marked simulated).
 
 Get the results back

@@ -8,7 +8,8 @@ Everything the browser shows follows from the same inputs as ``python -m experim
 - every walker linearised once (:func:`stimuli.linear.fit_walker`, as the lab window does), as
   its 226-number walker vector; the page draws it with the shared walker module;
 - the settings (procedure, stimulus, buttons, colours and the ``[online]`` section);
-- optionally, Prolific participants mapped to observers (:mod:`.participants`), for a static host;
+- optionally, Prolific participants mapped to observers (:mod:`.participants`) and the completion
+  link the end screen offers, for a static host;
 - for pilots with ``?simulate=1``, the simulated observer's clicks of every trial
   (:class:`experiment.observer.SimulatedObserver`, the lab's), when the walker set has the trait
   it needs.
@@ -26,10 +27,12 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
 from stimuli import __version__
+from stimuli.checks import ParameterError
 from stimuli.linear import fit_walker
 from stimuli.skeleton import JOINTS
 from stimuli.vector import OMEGA_SCALE
@@ -91,8 +94,21 @@ def _simulated_clicks(rows: Sequence[ScheduleRow], plans, walker_set: WalkerSet,
     return out
 
 
+def check_completion_url(url: str | None) -> None:
+    """Refuse a completion link that is not an ``https://`` address (``None`` is no link).
+
+    Raises
+    ------
+    stimuli.checks.ParameterError
+    """
+    if url is not None and not re.fullmatch(r"https://[^\s\"'<>]+", url):
+        raise ParameterError("completion_url", "{The} must be an https:// address (such as "
+                             f"Prolific's completion link), but got {url!r}.")
+
+
 def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir: Path | str,
-                settings: Settings, participants: dict[str, str] | None = None) -> dict:
+                settings: Settings, participants: dict[str, str] | None = None,
+                completion_url: str | None = None) -> dict:
     """The study document the page runs (see the module docstring).
 
     Parameters
@@ -107,6 +123,10 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
         Prolific ID to observer id, for a static host
         (:func:`experiment.online.participants.read_participant_map`); the page carries only
         their digests. It does not change ``study_id``.
+    completion_url : str, optional
+        Where the end screen sends the participant after the download, off JATOS (Prolific's
+        ``https://app.prolific.com/submissions/complete?cc=CODE``); ``https://`` only. It does not
+        change ``study_id``.
 
     Returns
     -------
@@ -116,7 +136,10 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
     ------
     experiment.runner.RunError
         If the schedule gives a viewpoint that the settings do not have.
+    stimuli.checks.ParameterError
+        If ``completion_url`` is not an ``https://`` address.
     """
+    check_completion_url(completion_url)
     check_viewpoints(schedule, settings)
     rows = sorted(schedule, key=lambda r: (r.observer, r.session))
     plans = [plan_session(r, walker_set.ids) for r in rows]
@@ -146,4 +169,5 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
         "walkers": {walker_id: [float(x) for x in v] for walker_id, v in vectors.items()},
         "record_fields": list(RECORD_FIELDS),
         "participants": None if participants is None else participant_table(study_id, participants),
+        "completion_url": completion_url,
     }

@@ -305,6 +305,15 @@
       box.append(q);
     }
     downloadLink(box, "Download your answers (CSV)");
+    if (!jatos && STUDY.completion_url) {  // export-online --completion-url (e.g. Prolific's)
+      const r = document.createElement("p");
+      const a = document.createElement("a");
+      a.className = "ew-complete";
+      a.href = STUDY.completion_url;
+      a.textContent = "Then return to Prolific to complete your submission";
+      r.append(a);
+      box.append(r);
+    }
     display.replaceChildren(box);
     document.body.dataset.ewDone = "1";
     if (jatos) sending.then(() => jatos.endStudy(true, "finished"));
