@@ -49,7 +49,6 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.special import expit
 
 from stimuli.axes import Axis, AxisPattern
@@ -306,12 +305,7 @@ def platt_calibration(values: np.ndarray, male: np.ndarray) -> Calibration:
     t = np.where(y, t_male, t_female)
     design = np.column_stack([np.ones_like(f), f])
 
-    def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        z = design @ theta
-        return float(np.sum(np.logaddexp(0.0, z) - t * z)), design.T @ (expit(z) - t)
-
-    result = minimize(loss, np.zeros(2), jac=True, method="BFGS", options={"gtol": 1e-10})
-    a, b = (float(v) for v in result.x)
+    a, b = (float(v) for v in _newton_logistic(design, t))
     p = expit(a + b * f)
     eps = 1e-15
     return Calibration(
@@ -321,6 +315,35 @@ def platt_calibration(values: np.ndarray, male: np.ndarray) -> Calibration:
         brier=float(np.mean((p - y) ** 2)),
         log_loss=float(-np.mean(np.where(y, np.log(p + eps), np.log(1 - p + eps)))),
         accuracy=float(np.mean((p > 0.5) == y)))
+
+
+def _newton_logistic(design: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The θ minimising Σ log(1 + exp(zᵢ)) − tᵢ zᵢ, z = Xθ, by Newton's method with step halving.
+
+    The loss is convex, so Newton's steps converge quadratically, to the last bits: the result is
+    the same on every machine (a quasi-Newton solver stops at a gradient tolerance, where the
+    parameters still differ by about 1e-9 between linear-algebra libraries).
+    """
+
+    def loss(theta: np.ndarray) -> float:
+        z = design @ theta
+        return float(np.sum(np.logaddexp(0.0, z) - target * z))
+
+    theta = np.zeros(design.shape[1])
+    current = loss(theta)
+    for _ in range(100):
+        p = expit(design @ theta)
+        gradient = design.T @ (p - target)
+        hessian = (design * (p * (1 - p))[:, None]).T @ design
+        step = np.linalg.solve(hessian, gradient)
+        size = 1.0
+        while loss(theta - size * step) > current and size > 1e-10:
+            size /= 2
+        theta = theta - size * step
+        current = loss(theta)
+        if np.max(np.abs(size * step)) <= 1e-14 * max(1.0, float(np.max(np.abs(theta)))):
+            break
+    return theta
 
 
 def calibrated_probability(calibration: Calibration, values: np.ndarray) -> np.ndarray:

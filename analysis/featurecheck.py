@@ -34,7 +34,7 @@ import logging
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import special, stats
+from scipy import optimize, special, stats
 
 from stimuli.reference import FeatureReference
 from stimuli.size import body_height, scale_positions, size_factors
@@ -64,6 +64,11 @@ def feature_table(vectors: np.ndarray, reference_height: float,
 
 LAMBDA_BOUND = 3.0
 """Box-Cox λ are kept within [−3, 3]."""
+
+
+def _tight_brent(fun):
+    """Brent's minimisation of Box-Cox's negative log-likelihood in λ, to 1e-12."""
+    return optimize.minimize_scalar(fun, bracket=(-2.0, 2.0), method="brent", tol=1e-12)
 
 
 def _transform(values: np.ndarray, scales: np.ndarray, lambdas: np.ndarray) -> np.ndarray:
@@ -116,8 +121,9 @@ def feature_reference(vectors: np.ndarray, *, flag_p: float, height: bool = True
     names = tuple(name for name, k in zip(CHECKED, keep) if k)
     values = values[:, keep]
     scales = np.median(values, axis=0)
-    lambdas = np.clip([stats.boxcox_normmax(column, method="mle") for column in (values / scales).T],
-                      -LAMBDA_BOUND, LAMBDA_BOUND)
+    # Brent's search to 1e-12 (its default stops at 1.5e-8, where λ differs between machines).
+    lambdas = np.clip([stats.boxcox_normmax(column, method="mle", optimizer=_tight_brent)
+                       for column in (values / scales).T], -LAMBDA_BOUND, LAMBDA_BOUND)
     transformed = _transform(values, scales, lambdas)
     n = len(values)
     flagged = 0
