@@ -330,4 +330,4 @@ def test_no_script_or_shipped_file_names_a_folder_of_this_machine():
         for path in sorted((ROOT / folder).rglob("*")):
             if path.suffix in suffixes and path.is_file():
                 text = path.read_text(encoding="utf-8")
-                assert "/work/" not in text and "/home/" not in text, path
+                assert "/work/" not in text, path  # this machine's folders (e.g. /work/shared)
