@@ -21,6 +21,7 @@ import os
 import sys
 from collections.abc import Callable
 
+from .blas import one_blas_thread
 from .checks import ParameterError
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
@@ -174,9 +175,7 @@ def blas_threads() -> contextlib.AbstractContextManager:
     """
     if any(os.environ.get(name) for name in BLAS_THREAD_VARIABLES):
         return contextlib.nullcontext()
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
+    return one_blas_thread()
 
 
 def run_command(args: argparse.Namespace, expected: tuple[type[BaseException], ...], *,

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 
 from . import fourierfit
+from .blas import one_blas_thread
 from .checks import check_number
 from .skeleton import COEFFICIENT_COLUMNS, JOINT_INDEX, N_JOINTS
 from .vector import make_vector
@@ -189,7 +190,7 @@ def estimate_frequency(time_s: np.ndarray, positions: np.ndarray,
     problem = _problems(rec, band_hz)[0]
     if problem is not None:
         raise ValueError(problem[0].upper() + problem[1:] + ".")
-    with _one_blas_thread():
+    with one_blas_thread():
         return float(fourierfit.fit_estimated(rec, band_hz)[0][0])
 
 
@@ -394,13 +395,6 @@ def _fit_chunk(walkers: list[Walker], frequency: list[float | None], band_hz: tu
                                         cycles)]
 
 
-def _one_blas_thread():
-    """One BLAS thread for the batched fit: its matrix products are many and small (threads only
-    add overhead), and the estimates are then the same to the last bit however many threads the
-    caller's BLAS runs (a summation split over threads is ordered differently)."""
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _chunks(items: Iterable, size: int) -> Iterator[list]:
@@ -452,7 +446,7 @@ def fit_walkers(walkers: WalkerSet | Iterable[Walker], *,
     total = len(walkers) if hasattr(walkers, "__len__") else None
     notes, out = _Notes(), []
     with tqdm(total=total, desc="Linearising", unit="walker", disable=not progress) as bar, \
-            _one_blas_thread():
+            one_blas_thread():
         for chunk in _chunks(walkers, chunk_size):
             out += _fit_chunk(chunk, [None] * len(chunk), band_hz, align, notes)
             bar.update(len(chunk))
@@ -481,7 +475,7 @@ def fit_walker(walker: Walker, frequency_hz: float | None = None, *,
     """
     band_hz = _checked_band(band_hz)
     notes = _Notes()
-    with _one_blas_thread():
+    with one_blas_thread():
         fitted = _fit_chunk([walker], [frequency_hz], band_hz, align, notes)[0]
     notes.log(1)
     return fitted

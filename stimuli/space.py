@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .blas import one_blas_thread
 from .size import body_height, scale_positions, size_factors
 from .skeleton import JOINTS
 from .vector import OMEGA_SCALE, VECTOR_LENGTH, check_vector
@@ -187,7 +188,8 @@ class EigenwalkerSpace:
 
         mean = data.mean(axis=0)
         centred = data - mean
-        u, s, vt = np.linalg.svd(centred, full_matrices=False)
+        with one_blas_thread():  # the same bits (and checksum) whatever the caller's threads
+            u, s, vt = np.linalg.svd(centred, full_matrices=False)
         variance = s**2 / (n - 1)
         total = variance.sum()
         if total <= 0:

@@ -39,3 +39,21 @@ def test_a_command_runs_with_one_blas_thread(monkeypatch):
 def test_the_users_blas_threads_are_left_alone(monkeypatch, name):
     seen = _blas_threads_inside(monkeypatch, {name: "2"})
     assert seen and all(n == 2 for n in seen)
+
+
+def test_a_space_is_fitted_to_the_same_bits_with_any_blas_threads():
+    """A space's checksum hashes its arrays' bytes: a script (default threads) and a command (one
+    thread) fitting the same walkers must get the same one."""
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+
+    from stimuli.linear import fit_walkers
+    from stimuli.space import EigenwalkerSpace
+    from stimuli.testing import example_walker_set
+
+    vectors = np.array([w.vector for w in fit_walkers(example_walker_set(80, seed=3))])
+    checksums = set()
+    for threads in (1, 2):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            checksums.add(EigenwalkerSpace(n_components=15).fit(vectors).checksum())
+    assert len(checksums) == 1
