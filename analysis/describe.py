@@ -28,12 +28,19 @@ Every feature is computed from the walker's postures over one gait cycle (64 pha
   near 0 mm the phase is not meaningful.
 
 :func:`describe_axis` evaluates them at α = −3, 0 and +3 SD along an axis and writes one sentence
-per feature.
+per feature. What counts as a change is measured against the training walkers' own differences
+(:func:`feature_spread`, the between-walker SD of each feature): a feature whose change from −3 to
++3 SD is below :data:`SMALL_CHANGE` of its SD "hardly changes", a minimum or maximum at the mean
+walker is named only when it stands out by that much, and the phase of a harmonic is not reported
+at an α where the harmonic's amplitude is within :data:`NEAR_ZERO` SDs of zero (a walker whose
+pelvic obliquity is 1 mm has no meaningful obliquity phase, and a linear axis that takes the
+obliquity through zero turns its phase by 180° without any walker's hips doing so).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -86,8 +93,22 @@ DEFINITIONS: dict[str, str] = {
 ankle furthest in front of the left."""
 
 PHASE_FEATURES = ("hip_phase_deg", "vertical_hip_phase_deg")
+PHASE_AMPLITUDES: dict[str, tuple[str, str]] = {
+    "hip_phase_deg": ("hip_lateral_fundamental_mm", "the hips' lateral motion"),
+    "vertical_hip_phase_deg": ("hip_obliquity_mm", "the pelvic obliquity"),
+}
+"""Each phase feature → (key, words) of the amplitude of the harmonic whose phase it is
+(:func:`phase_amplitudes`)."""
 ALPHAS = (-3.0, 0.0, 3.0)
 N_PHASES = 64
+
+SMALL_CHANGE = 0.25
+"""A change from −3 to +3 SD below this many between-walker SDs of the feature "hardly changes"
+(for a phase: a shift below this many circular SDs); an extremum at the mean walker is named only
+when it stands out from both ends by at least this many."""
+NEAR_ZERO = 1.0
+"""A harmonic whose amplitude at an α is below this many between-walker SDs of that amplitude has
+no phase worth reporting there."""
 
 
 def gait_features(vector: np.ndarray) -> dict[str, float]:
@@ -138,6 +159,51 @@ def gait_features(vector: np.ndarray) -> dict[str, float]:
     }
 
 
+def phase_amplitudes(vector: np.ndarray) -> dict[str, float]:
+    """Amplitudes (mm) of the harmonics whose phases :func:`gait_features` reports.
+
+    ``hip_lateral_fundamental_mm``: the fundamental of the hips' midpoint's lateral motion (its
+    phase is ``hip_phase_deg``); ``hip_obliquity_mm``: the pelvic obliquity's fundamental (its
+    phase is ``vertical_hip_phase_deg``).
+    """
+    coefficients, _ = split_vector(vector)
+    j = JOINT_INDEX
+    hips = 0.5 * (coefficients[:, j["r_hip"], 0] + coefficients[:, j["l_hip"], 0])
+    obliquity = coefficients[:, j["r_hip"], 2] - coefficients[:, j["l_hip"], 2]
+    return {"hip_lateral_fundamental_mm": math.hypot(hips[1], hips[2]),
+            "hip_obliquity_mm": math.hypot(obliquity[1], obliquity[2])}
+
+
+def feature_spread(vectors: np.ndarray) -> dict[str, float]:
+    """The between-walker SD of every feature, and of the amplitude behind each phase.
+
+    Parameters
+    ----------
+    vectors : ndarray, shape (n, 226)
+        The training walkers, in the frame the axes are described in (size-normalised when the
+        space normalises size); n ≥ 2.
+
+    Returns
+    -------
+    dict of str to float
+        The SD (ddof 1) of each key of :func:`gait_features` and of :func:`phase_amplitudes`; for
+        the phases the circular SD in degrees, √(−2 ln R̄) with R̄ the mean resultant length.
+    """
+    vectors = np.atleast_2d(vectors)
+    if len(vectors) < 2:
+        raise ValueError(f"feature_spread needs at least 2 walkers, got {len(vectors)}.")
+    rows = [{**gait_features(v), **phase_amplitudes(v)} for v in vectors]
+    out = {}
+    for key in rows[0]:
+        values = np.array([row[key] for row in rows])
+        if key in PHASE_FEATURES:
+            resultant = float(np.abs(np.mean(np.exp(1j * np.radians(values)))))
+            out[key] = math.degrees(math.sqrt(-2.0 * math.log(max(resultant, 1e-300))))
+        else:
+            out[key] = float(np.std(values, ddof=1))
+    return out
+
+
 def _peak_phase(coefficients: np.ndarray) -> float:
     """Phase (degrees, 0 … 360) at which the fundamental a sin φ + b cos φ peaks: atan2(a, b)."""
     return math.degrees(math.atan2(coefficients[1], coefficients[2])) % 360.0
@@ -150,41 +216,104 @@ def format_value(value: float, unit: str = "") -> str:
     return f"{text} {unit}" if unit else text
 
 
+def _walker_sds(change: float, sd: float | None) -> str:
+    """``0.36 between-walker SD``: a change in units of the walkers' own SD of the feature."""
+    return "" if not sd else f"{abs(change) / sd:.2f} between-walker SD"
+
+
+def _phase_sentence(label: str, low: float, high: float, *, sd: float | None,
+                    amplitudes: tuple[float, float] | None, amplitude_sd: float | None,
+                    amplitude_words: str, amplitude_unit: str) -> str:
+    reference = "0° = right ankle furthest forward"
+    if amplitudes is not None and amplitude_sd:
+        near = [a < NEAR_ZERO * amplitude_sd for a in amplitudes]
+        limit = (f"less than {NEAR_ZERO:g} between-walker SD "
+                 f"({format_value(amplitude_sd, amplitude_unit)})")
+        if all(near):
+            return (f"{label}: not meaningful along this axis: {amplitude_words} is only "
+                    f"{format_value(amplitudes[0], amplitude_unit)} at −3 SD and "
+                    f"{format_value(amplitudes[1], amplitude_unit)} at +3 SD, {limit}.")
+        if any(near):
+            kept, dropped = (0, 1) if near[1] else (1, 0)
+            ends, phases = ("−3 SD", "+3 SD"), (low, high)
+            return (f"{label}: peaks at {phases[kept]:.0f}° of the cycle at {ends[kept]}; at "
+                    f"{ends[dropped]} {amplitude_words} is only "
+                    f"{format_value(amplitudes[dropped], amplitude_unit)}, {limit}, so its phase "
+                    f"there ({phases[dropped]:.0f}°) is not meaningful and no shift is given "
+                    f"({reference}).")
+    shift = (high - low + 180.0) % 360.0 - 180.0
+    size = _walker_sds(shift, sd)
+    if sd and abs(shift) < SMALL_CHANGE * sd:
+        return (f"{label} hardly changes: peaks at {low:.0f}° of the cycle at −3 SD and at "
+                f"{high:.0f}° at +3 SD (a shift of {shift:+.0f}°, {size}; {reference}).")
+    return (f"{label}: peaks at {low:.0f}° of the cycle at −3 SD and at {high:.0f}° at +3 SD "
+            f"(a shift of {shift:+.0f}°{', ' + size if size else ''}; {reference}).")
+
+
 def feature_sentence(label: str, unit: str, low: float, high: float, *, mid: float | None = None,
-                     phase: bool = False) -> str:
+                     phase: bool = False, sd: float | None = None,
+                     amplitudes: tuple[float, float] | None = None,
+                     amplitude_sd: float | None = None, amplitude_words: str = "the harmonic",
+                     amplitude_unit: str = "mm") -> str:
     """One sentence comparing a feature at −3 SD (``low``) and +3 SD (``high``).
 
-    With ``mid`` (the value at the mean walker), a feature that is smaller (or larger) at the mean
-    than at both ends is said to be so, instead of reporting only the two ends: an amplitude whose
-    timing turns along the axis passes through a minimum there.
+    Parameters
+    ----------
+    label, unit : str
+    low, high : float
+        The feature at −3 and +3 SD.
+    mid : float, optional
+        The value at the mean walker: a feature that is smaller (or larger) there than at both
+        ends is said to be so, instead of reporting only the two ends (an amplitude whose timing
+        turns along the axis passes through a minimum there), when it stands out by more than a
+        tenth of the feature's range over the three walkers and, with ``sd``, by at least
+        :data:`SMALL_CHANGE` between-walker SDs.
+    phase : bool
+        The feature is a phase in degrees (the shift is taken round the circle).
+    sd : float, optional
+        The training walkers' SD of the feature (:func:`feature_spread`; for a phase its circular
+        SD): a change below :data:`SMALL_CHANGE` of it "hardly changes", and every change is also
+        given in these units. Without it (or when it is 0), a change below 1% hardly changes.
+    amplitudes : (float, float), optional
+        For a phase: the amplitude of its harmonic at −3 and +3 SD. With ``amplitude_sd`` (the
+        walkers' SD of that amplitude) the phase is not compared at an end where the amplitude is
+        below :data:`NEAR_ZERO` SDs of it.
+    amplitude_words, amplitude_unit : str
+        What the amplitude is (``"the pelvic obliquity"``) and its unit, for the sentence.
     """
     if phase:
-        shift = (high - low + 180.0) % 360.0 - 180.0
-        return (f"{label}: peaks at {low:.0f}° of the cycle at −3 SD and at {high:.0f}° at +3 SD "
-                f"(a shift of {shift:+.0f}°; 0° = right ankle furthest forward).")
+        return _phase_sentence(label, low, high, sd=sd, amplitudes=amplitudes,
+                               amplitude_sd=amplitude_sd, amplitude_words=amplitude_words,
+                               amplitude_unit=amplitude_unit)
     if mid is not None:
         spread = max(low, high, mid) - min(low, high, mid)
         dip = min(low, high) - mid
         peak = mid - max(low, high)
-        if max(dip, peak) > 0.1 * spread and spread > 0:
+        stands = max(dip, peak)
+        if spread > 0 and stands > 0.1 * spread and (not sd or stands >= SMALL_CHANGE * sd):
             where = "smallest" if dip > 0 else "largest"
             return (f"{label} is {where} at the mean walker: {format_value(low, unit)} at −3 SD, "
                     f"{format_value(mid, unit)} at the mean, {format_value(high, unit)} at +3 SD "
                     "(the axis changes the motion's timing, not only its size).")
-    if low == 0:
-        change = ""
+    size = _walker_sds(high - low, sd)
+    if sd:
+        small = abs(high - low) < SMALL_CHANGE * sd
     else:
-        change = f" ({100 * (high - low) / abs(low):+.0f}%)"
-    if abs(high - low) <= 0.01 * max(abs(low), abs(high), 1e-12):
+        small = abs(high - low) <= 0.01 * max(abs(low), abs(high), 1e-12)
+    if small:
         return (f"{label} hardly changes: {format_value(low, unit)} at −3 SD, "
-                f"{format_value(high, unit)} at +3 SD.")
+                f"{format_value(high, unit)} at +3 SD{f' ({size})' if size else ''}.")
+    parts = [] if low == 0 else [f"{100 * (high - low) / abs(low):+.0f}%"]
+    parts += [size] if size else []
+    change = f" ({', '.join(parts)})" if parts else ""
     verb = "rises" if high > low else "falls"
     return (f"{label} {verb} from {format_value(low, unit)} at −3 SD to {format_value(high, unit)} at "
             f"+3 SD{change}.")
 
 
 def describe_axis(space: EigenwalkerSpace, axis: Axis, alphas=ALPHAS, *,
-                  direction: str = "filter", training_scores: np.ndarray | None = None) -> dict:
+                  direction: str = "filter", training_scores: np.ndarray | None = None,
+                  spread: Mapping[str, float] | None = None) -> dict:
     """Gait features of the walkers at α = −3, 0, +3 SD along an axis, with a sentence each.
 
     Parameters
@@ -197,29 +326,46 @@ def describe_axis(space: EigenwalkerSpace, axis: Axis, alphas=ALPHAS, *,
     training_scores : ndarray, shape (n, k), optional
         The scores of the walkers the axis was fitted to: their range along the direction (in its
         population SDs) is recorded, and every α beyond it is flagged as an extrapolation.
+    spread : mapping of str to float, optional
+        The training walkers' between-walker SDs (:func:`feature_spread`): the sentences measure
+        each change against them (see :func:`feature_sentence`). Without it a change below 1%
+        hardly changes and every phase is compared.
 
     Returns
     -------
     dict
         ``{"alphas": [...], "features": [{"name", "label", "unit", "values", "definition",
         "sentence"}, ...], "definitions": str}``, ready for ``Axis.description`` and the report;
-        with ``training_scores`` also ``"training_range": [lowest, highest]`` and
+        a phase feature also has ``"amplitudes"`` (its harmonic's amplitude at each α, mm); with
+        ``spread`` each feature has ``"walker_sd"`` (and a phase ``"amplitude_walker_sd"``); with
+        ``training_scores`` also ``"training_range": [lowest, highest]`` and
         ``"beyond_training": [bool per alpha]``.
     """
     walkers = [synthesize(space, {axis.name: a}, axes=[axis], direction=direction)
                for a in alphas]
     values = [gait_features(w) for w in walkers]
+    amplitudes = [phase_amplitudes(w) for w in walkers]
     low, high = alphas.index(min(alphas)), alphas.index(max(alphas))
     centre = alphas.index(0) if 0 in alphas else None
     features = []
     for key, label, unit in FEATURES:
         row = [v[key] for v in values]
-        features.append({"name": key, "label": label, "unit": unit, "values": row,
-                         "definition": DEFINITIONS[key],
-                         "sentence": feature_sentence(
-                             label, unit, row[low], row[high],
-                             mid=row[centre] if centre is not None else None,
-                             phase=key in PHASE_FEATURES)})
+        entry = {"name": key, "label": label, "unit": unit, "values": row,
+                 "definition": DEFINITIONS[key]}
+        extra = {}
+        if key in PHASE_AMPLITUDES:
+            amplitude_key, words = PHASE_AMPLITUDES[key]
+            amplitude = [a[amplitude_key] for a in amplitudes]
+            entry["amplitudes"] = amplitude
+            extra = {"amplitudes": (amplitude[low], amplitude[high]), "amplitude_words": words}
+            if spread is not None:
+                entry["amplitude_walker_sd"] = extra["amplitude_sd"] = float(spread[amplitude_key])
+        if spread is not None:
+            entry["walker_sd"] = float(spread[key])
+        entry["sentence"] = feature_sentence(
+            label, unit, row[low], row[high], mid=row[centre] if centre is not None else None,
+            phase=key in PHASE_FEATURES, sd=entry.get("walker_sd"), **extra)
+        features.append(entry)
     out = {"alphas": list(alphas), "features": features,
            "definitions": "Computed over one gait cycle of each synthesised walker; see "
                           "analysis.describe for the definitions."}

@@ -30,7 +30,7 @@ from stimuli.walkerset import WalkerSet, read_walker_set
 
 from .ceiling import noise_ceiling
 from .confounds import Confound, confounds, height_shares
-from .describe import describe_axis
+from .describe import describe_axis, feature_spread
 from .design import read_schedule_rows
 from .discriminant import AxisDataError, DiscriminantFit, make_axis
 from .extrapolation import population_reference
@@ -135,11 +135,13 @@ def _targets(walker_set: WalkerSet, means: pd.DataFrame, n_buttons: int
 
 def fit_axes(space: EigenwalkerSpace, walker_set: WalkerSet, means: pd.DataFrame, *,
              n_buttons: int, n_permutations: int, seed: int,
-             plan: ValidationPlan | None = None
+             plan: ValidationPlan | None = None, spread: dict[str, float] | None = None
              ) -> tuple[list[AxisResult], list[tuple[str, str]]]:
     """Fit every axis that the data allow; list the others with the reason.
 
-    With ``plan`` every axis is cross-validated by it (:mod:`analysis.validation`).
+    With ``plan`` every axis is cross-validated by it (:mod:`analysis.validation`); ``spread``
+    (:func:`analysis.describe.feature_spread` of the training walkers) measures the changes its
+    descriptions name against the walkers' own differences.
 
     An axis is skipped (with the reason) when no walker has a value, all walkers with a value have
     the same sex, or :class:`analysis.discriminant.AxisDataError` says so (too few walkers with a
@@ -172,9 +174,9 @@ def fit_axes(space: EigenwalkerSpace, walker_set: WalkerSet, means: pd.DataFrame
             logger.info("Axis %s: %d walkers without a value are left out: %s", name,
                         len(excluded), ", ".join(excluded))
         used_scores = scores.loc[used].to_numpy()
-        axis.description = describe_axis(space, axis, training_scores=used_scores)
+        axis.description = describe_axis(space, axis, training_scores=used_scores, spread=spread)
         axis.pattern.description = describe_axis(space, axis, direction="pattern",
-                                                 training_scores=used_scores)
+                                                 training_scores=used_scores, spread=spread)
         results.append(AxisResult(axis, fit, used, r[have].to_numpy(), np.flatnonzero(have)))
     return results, skipped
 
@@ -291,7 +293,8 @@ def run_analysis(ratings_dir: Path | str | None, walkers_dir: Path | str, *,
         table, models = pd.DataFrame(), []
     buttons = data.n_buttons if data is not None else n_buttons
     axes, skipped = fit_axes(space, walker_set, means, n_buttons=buttons,
-                             n_permutations=n_permutations, seed=seed, plan=plan)
+                             n_permutations=n_permutations, seed=seed, plan=plan,
+                             spread=feature_spread(vectors) if len(vectors) > 1 else None)
     for result in axes:
         if result.axis.kind == "rating":
             scale = next(s for s in data.scales if axis_name(s) == result.axis.name)

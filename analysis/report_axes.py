@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from stimuli.records import AxisMetrics
 
-from .describe import DEFINITIONS, FEATURES, format_value
+from .describe import DEFINITIONS, FEATURES, NEAR_ZERO, SMALL_CHANGE, format_value
 from .htmlkit import e, figure, num, table
 from .pipeline import Analysis, AxisResult
 
@@ -113,15 +113,19 @@ def _description_table(description: dict) -> str:
     marks = ["\u00a0‡" if b else "" for b in beyond]
     header = [f"α\u00a0=\u00a0{x:+g}{m}" if x else f"α\u00a0=\u00a00{m}"
               for x, m in zip(alphas, marks)]
-    rows = [[e(f["label"]), *(format_value(v) for v in f["values"]), e(f["sentence"])]
-            for f in description.get("features", [])]
+    features = description.get("features", [])
+    spread = bool(features) and all("walker_sd" in f for f in features)
+    rows = [[e(f["label"]), *(format_value(v) for v in f["values"]),
+             *([format_value(f["walker_sd"])] if spread else []), e(f["sentence"])]
+            for f in features]
     note = ""
     if any(beyond):
         low, high = description["training_range"]
         note = (f"<p class=muted>‡ beyond every training walker along this direction (they lie "
                 f"from {low:+.1f} to {high:+.1f} SD): these walkers extrapolate the linear "
                 "model.</p>")
-    return table(["feature", *header, "in words"], rows) + note
+    return table(["feature", *header, *(["between-walker SD"] if spread else []), "in words"],
+                 rows) + note
 
 
 def _animation_caption(description: dict) -> str:
@@ -221,7 +225,14 @@ def axes_section(a: Analysis, figures: dict) -> str:
     out.append(sensitivity(a, figures))
     out.append("<p>Each axis is described by gait features of its walkers at −3, 0 and +3 SD, "
                "computed over one gait cycle in the walker's own frame; phases are degrees of the "
-               "gait cycle, 0° = the right ankle furthest in front of the left:</p><ul>"
+               "gait cycle, 0° = the right ankle furthest in front of the left. Each change is also "
+               "measured against the training walkers' own differences, the between-walker SD of "
+               f"the feature: one below {SMALL_CHANGE:g} of it hardly changes, a minimum or "
+               "maximum at the mean walker is named only when it stands out by that much, and a "
+               "phase is not compared at an α where the amplitude of its harmonic is below "
+               f"{NEAR_ZERO:g} between-walker SD of that amplitude (there the phase means little, "
+               "and a linear axis that takes the amplitude through zero turns the phase by 180° "
+               "without any walker doing so):</p><ul>"
                + "".join(f"<li><b>{e(label)}</b>: {e(DEFINITIONS[key])}.</li>"
                          for key, label, _ in FEATURES) + "</ul>")
     out += [axis_block(a, r, figures) for r in a.axes]
