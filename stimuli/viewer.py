@@ -34,6 +34,8 @@ WALKER_JS = Path(__file__).with_name("walker.js")
 """The posture and projection code in JavaScript, shared by the viewer and the online study."""
 PLACEHOLDER = "/*MODEL_JSON*/"
 WALKER_PLACEHOLDER = "/*WALKER_JS*/"
+ALPHA_UNIT = "population SD"
+"""What α counts on an axis's slider unless the axis says otherwise (``alpha_unit``)."""
 LAYOUT = ("p0, p1 (sin wt), p2 (cos wt), p3 (sin 2wt), p4 (cos 2wt): 15 joints x (x, y, z) mm each; "
           "then omega_scale * omega (rad/s)")
 
@@ -48,9 +50,12 @@ def viewer_model(mean: np.ndarray, axes: list[dict], space: EigenwalkerSpace | N
     mean : ndarray, shape (226,)
         The walker at α = 0 on every slider.
     axes : list of dict
-        Each with ``name``, ``label``, ``direction`` (226, unit length), ``sd``, optional ``hint``
-        and optional ``pattern`` (``{"direction", "sd"}``: the axis's pattern, which the page's
-        "move along" toggle switches to).
+        Each with ``name``, ``label``, ``direction`` (226, unit length), ``sd``, optional ``hint``,
+        optional ``pattern`` (``{"direction", "sd"}``: the axis's pattern, which the page's
+        "move along" toggle switches to) and optional ``alpha_unit``, what one step of α is
+        (default ``"population SD"``, the SD of the training walkers along the axis; e.g.
+        ``"BMWalker.js units"`` for the lab's published axes, whose ``sd`` is the length of the
+        lab's axis vector): the page's header and labels say it.
     space : EigenwalkerSpace, optional
         Its first ``n_eigenwalkers`` components get sliders too (α in SD of the scores).
     """
@@ -72,7 +77,7 @@ def viewer_model(mean: np.ndarray, axes: list[dict], space: EigenwalkerSpace | N
         "mean": mean.tolist(),
         "axes": [{"name": a["name"], "label": a.get("label", a["name"]), "hint": a.get("hint", ""),
                   "direction": check_vector(a["direction"], "direction").tolist(),
-                  "sd": float(a["sd"]),
+                  "sd": float(a["sd"]), "alpha_unit": str(a.get("alpha_unit", ALPHA_UNIT)),
                   **({"pattern": {"direction": check_vector(a["pattern"]["direction"],
                                                             "pattern direction").tolist(),
                                   "sd": float(a["pattern"]["sd"])}}

@@ -280,3 +280,47 @@ def test_page_inlines_the_shared_walker_module():
     page = render_page(viewer_model(np.zeros(226) + 1.0, []))
     assert WALKER_JS.read_text() in page
     assert "/*WALKER_JS*/" not in page and "/*MODEL_JSON*/" not in page
+
+
+def _header_and_hints(chromium, path):
+    tab = chromium.new_page()
+    errors = []
+    tab.on("pageerror", lambda e: errors.append(str(e)))
+    tab.goto(path.as_uri())
+    tab.wait_for_function("window.viewer !== undefined")
+    header = tab.text_content("#axes-title")
+    hints = tab.eval_on_selector_all("#axes .hint", "nodes => nodes.map(n => n.textContent)")
+    tab.evaluate("window.viewer.set({alphas: {sex: 2}})")
+    label = tab.evaluate("window.viewer.walkerDocument().label")
+    tab.close()
+    assert errors == []
+    return header, hints, label
+
+
+def test_the_model_says_what_alpha_counts(space, planted_axes):
+    model = viewer_model(space.mean_, planted_axes, space)
+    assert [a["alpha_unit"] for a in model["axes"]] == ["population SD"] * 2
+    lab = viewer_model(space.mean_, [{**planted_axes[0], "alpha_unit": "BMWalker.js units"}])
+    assert lab["axes"][0]["alpha_unit"] == "BMWalker.js units"
+
+
+@browser_test
+def test_browser_header_says_what_alpha_counts(tmp_path, chromium, space, planted_axes):
+    """An analysis's axes count population SDs; BMWalker.js's axes (imported with `import
+    bmwalker`) count the lab's attribute values, and the page says so instead of 'population SD'."""
+    pages = {}
+    for name, units in (("ours", (None, None)), ("lab", ("BMWalker.js units",) * 2),
+                        ("mixed", ("BMWalker.js units", None))):
+        axes = [{**a, **({"alpha_unit": u} if u else {}), "hint": "+ = more"}
+                for a, u in zip(planted_axes, units)]
+        pages[name] = tmp_path / f"{name}.html"
+        pages[name].write_text(render_page(viewer_model(space.mean_, axes, space)), encoding="utf-8")
+    header, hints, label = _header_and_hints(chromium, pages["ours"])
+    assert header == "Axes (α in population SD)" and hints == ["+ = more"] * 2
+    assert label == "sex +2.0 SD"
+    header, hints, label = _header_and_hints(chromium, pages["lab"])
+    assert header == "Axes (α in BMWalker.js units)" and "SD" not in header
+    assert label == "sex +2.0 BMWalker.js units"
+    header, hints, _ = _header_and_hints(chromium, pages["mixed"])
+    assert header == "Axes (α: the unit is on each slider)"
+    assert hints == ["α in BMWalker.js units · + = more", "α in population SD · + = more"]
