@@ -134,11 +134,14 @@ METRIC_COLUMNS = ("axis", "kind", "target", "unit", "n_walkers", "n_excluded", "
                   "loo_q2", "loo_accuracy", "permutation_p", "n_permutations", "sd",
                   "target_change_per_sd", "loo_refitted_r", "loo_refitted_accuracy", "groups",
                   "group_r", "group_accuracy", "group_refitted_r", "group_refitted_accuracy",
-                  "noise_ceiling", "r_over_ceiling", "pattern_cosine", "pattern_sd")
+                  "noise_ceiling", "r_over_ceiling", "pattern_cosine", "pattern_sd",
+                  "permutation_p_text")
 """Columns of ``axis_metrics.csv``: the first 14 as before; ``loo_refitted_*`` leave-one-out
 with the space refitted without each walker; ``group_*`` leave-one-group-out (with ``--groups``),
 in the fixed and the refitted space; ``r_over_ceiling`` the headline r (leave-one-group-out with
-groups, else leave-one-out) over the noise ceiling of a rated axis."""
+groups, else leave-one-out) over the noise ceiling of a rated axis; ``permutation_p_text`` the
+p-value as the report prints it, ``p < 0.001`` at the floor of 1,000 permutations, where
+``permutation_p`` holds the bound 1/(N + 1) itself."""
 
 
 def axis_metrics(analysis: Analysis) -> pd.DataFrame:
@@ -163,6 +166,7 @@ def axis_metrics(analysis: Analysis) -> pd.DataFrame:
                                  and headline.r is not None else None)
         row["pattern_cosine"] = None if axis.pattern is None else axis.pattern.cosine
         row["pattern_sd"] = None if axis.pattern is None else axis.pattern.sd
+        row["permutation_p_text"] = None if not m.n_permutations else m.p_text()
         rows.append(row)
     return pd.DataFrame(rows, columns=list(METRIC_COLUMNS))
 

@@ -151,6 +151,10 @@ def test_outputs(study, analysed):
     assert "Scale nervous:relaxed" in (out / "viewpoint_effects.txt").read_text()
     assert "incomplete session: 40 of 80 trials" in printed
     assert "happy" in printed and "permutation p" in printed
+    # The CSV says "p < 0.001" at the floor too, beside the number (the bound 1/1001).
+    metrics = pd.read_csv(out / "axis_metrics.csv").set_index("axis")
+    assert metrics.loc["happy", "permutation_p_text"] == "p < 0.001"
+    assert metrics.loc["happy", "permutation_p"] == pytest.approx(1 / 1001)
 
 
 def test_axes_file_is_what_stimuli_reads(study, analysed):
