@@ -2,7 +2,7 @@
 
 The distance and the residual of :mod:`analysis.extrapolation` are global: a walker far out on one
 feature but average otherwise is not flagged by them. The CMU BVH walkers are such walkers: their
-shared skeleton has 229 mm between the shoulder joints, against 270–435 mm in the default
+shared skeleton has 229 mm between the shoulder joints, against 307–440 mm in the default
 population, and everything else is average. This check looks at each gait feature of
 :func:`analysis.describe.gait_features` on its own (the phases left out, being circular): height,
 shoulder and hip width, their ratio, sways, elbow distance, bounce, gait frequency and pelvic
