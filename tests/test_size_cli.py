@@ -76,4 +76,4 @@ def test_fit_and_analyse_normalise_size_and_predict_applies_it(sets, capsys):
               for name in ("new", "larger")}
     np.testing.assert_allclose(checks["larger"], checks["new"], rtol=1e-3)  # ω refitted
     assert "head-to-ankle height" not in " ".join(
-        pd.read_csv(root / "sized-larger.csv", **READ)["warning"].fillna(""))
+        pd.read_csv(root / "sized-larger.csv", **READ)["warning"].dropna().astype(str))
