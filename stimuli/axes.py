@@ -177,9 +177,12 @@ class Axis:
         if direction == "filter":
             return self.direction, self.sd
         if self.pattern is None:
-            raise ValueError(f"The axis {self.name!r} has no pattern (its file was written before "
-                             "patterns were stored); make the axes again with 'python -m "
-                             "analysis run', or use direction='filter'.")
+            raise ValueError(f"The axis {self.name!r} has no pattern: a pattern is computed from "
+                             "the walkers an axis was fitted to, and this file has none (it was "
+                             "written before patterns were stored, or it holds published axes "
+                             "such as BMWalker.js's, which come without their walkers); make the "
+                             "axes again from the walkers with 'python -m analysis run', or move "
+                             "along the filter (direction='filter', --direction filter).")
         return self.pattern.direction, self.pattern.sd
 
     def predict(self, scores: np.ndarray) -> np.ndarray:

@@ -247,6 +247,17 @@ def test_render_along_an_axis(analysed, tmp_path, capsys):
     assert stimuli_main(["render", "--space", axes, "--direction", "pattern", "--out",
                          str(tmp_path / "z.png")]) == 1
     assert "error: --direction needs --axes AXES_JSON and --axis NAME." in capsys.readouterr().err
+    # An axes file without patterns (an old one, or published axes without their walkers).
+    document = json.loads((analysed[0] / "axes.json").read_text(encoding="utf-8"))
+    for entry in document["axes"]:
+        entry.pop("pattern")
+    (tmp_path / "old.json").write_text(json.dumps(document), encoding="utf-8")
+    assert stimuli_main(["render", "--axes", str(tmp_path / "old.json"), "--axis", "sex",
+                         "--direction", "pattern", "--out", str(tmp_path / "old.png")]) == 1
+    err = capsys.readouterr().err
+    assert "error: --direction pattern: The axis 'sex' has no pattern: a pattern is computed" in err
+    assert "or move along the filter (direction='filter', --direction filter)." in err
+    assert not (tmp_path / "old.png").exists()
 
 
 # ----------------------------------------------------------------------------------------------
