@@ -159,6 +159,7 @@ def test_command_writes_viewer_walkers_and_licence(made_up, tmp_path, capsys):
     assert "phase shifted by 126°" in printed
     page = (out / "viewer.html").read_text(encoding="utf-8")
     assert '"nervous"' in page and str(tmp_path) not in page
+    assert page.count('BMWalker.js units') == 4  # alpha_unit of each axis (the header says it)
     walkers = read_walker_set(out / "walkers")
     assert len(walkers) == 9 and "bml_sex_m2" in walkers.ids and "bml_mean" in walkers.ids
     document = read_axes(out / "axes.json")

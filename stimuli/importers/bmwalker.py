@@ -381,7 +381,7 @@ def write_bmwalker(model: BMWalkerModel, out: Path | str, *, alphas: tuple[float
     written.append(write_text(out / "axes.json",
                               json.dumps(document, indent=1, allow_nan=False) + "\n"))
     sliders = [{"name": a.name, "label": a.name, "hint": a.target, "direction": a.direction,
-                "sd": a.sd} for a in axes]
+                "sd": a.sd, "alpha_unit": "BMWalker.js units"} for a in axes]
     page = viewer_model(model.mean, sliders, title="BioMotion Lab walker (BMWalker.js)",
                         source=f"BMWalker.js mean walker and axes, {LICENCE}")
     written.append(write_text(out / "viewer.html", render_page(page)))
