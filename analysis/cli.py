@@ -132,7 +132,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                             n_buttons=args.buttons, predict_dir=args.predict,
                             schedule=args.schedule, groups=args.groups,
                             normalise_size=args.normalise_size)
-    command = f"{args.prog} " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = f"{args.prog} " + " ".join(shlex.quote(a) for a in args.argv)
     write_outputs(analysis, args.out, figures=not args.no_figures,
                   animations=not (args.no_figures or args.no_animations),
                   overwrite=args.overwrite, command=command)
@@ -147,6 +147,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     for name, reason in analysis.skipped_axes:
         print(f"no axis {name}: {reason}")
     for model in analysis.viewpoint_models:
+        for warning in model.warnings:
+            print(f"WARNING: viewpoint model of {model.scale}: {warning}")
         if model.problem:
             print(f"no viewpoint model of {model.scale}: {model.problem}")
     if analysis.predictions is not None:
@@ -260,5 +262,6 @@ def build_parser(prog: str = "python -m analysis") -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None, *, prog: str = "python -m analysis") -> int:
     """Run the command line (``prog`` names it in messages); returns the exit status."""
     args = build_parser(prog).parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # as typed, for the report
     setup_logging(args.verbose)
     return run_command(args, (RatingsError, WalkerSetError, TypeError))

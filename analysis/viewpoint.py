@@ -21,6 +21,12 @@ a shift between the two does not enter the viewpoint contrasts. The viewpoint te
 that all viewpoint contrasts are zero. Only included trials count (complete sessions, with a
 response). A scale whose scores the fixed effects explain exactly (every score the same, say) has
 no variance to estimate: it is reported as not fitted, with the reason.
+
+A term that is constant within every observer (the platform, when each observer sat in the lab or
+online but not both) is a between-observer effect: it is estimated against the observer variance,
+so with few observers at one of its levels it cannot be told apart from those observers' own
+intercepts. The model then carries a warning naming the observers per level
+(:func:`between_observer_warnings`; fewer than :data:`FEW_OBSERVERS` at a level).
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ logger = logging.getLogger(__name__)
 VIEWPOINT_TERM = "viewpoint"
 PLATFORM_TERM = ("platform", "lab")
 """The platform term, online against lab, added when a scale has sessions of both."""
+FEW_OBSERVERS = 5
+"""A between-observer term with fewer observers than this at one level is warned about."""
 
 
 @dataclass
@@ -69,6 +77,9 @@ class ViewpointModel:
         Why the model could not be fitted (then the estimates are empty or NaN).
     formula : str
         The fixed effects, as a statsmodels formula.
+    warnings : list of str
+        What a reader must know before reading an estimate (a between-observer term with few
+        observers at a level); the CLI prints them and ``viewpoint_effects.txt`` holds them.
     """
 
     scale: str
@@ -87,6 +98,7 @@ class ViewpointModel:
     log_likelihood: float = float("nan")
     problem: str | None = None
     formula: str = "score ~ C(viewpoint)"
+    warnings: list[str] = field(default_factory=list)
 
 
 def _term_label(term: str | tuple[str, str]) -> str:
@@ -126,25 +138,62 @@ def fixed_design(data: pd.DataFrame, terms: tuple = (VIEWPOINT_TERM,)
     return x, names
 
 
+def between_observer_warnings(data: pd.DataFrame, terms: tuple) -> list[str]:
+    """Warnings for the terms that are constant within every observer and have fewer than
+    :data:`FEW_OBSERVERS` observers at one of their levels.
+
+    Such a term's contrast is a difference between groups of observers: it is estimated against
+    the observer variance, and with one or a few observers at a level it is not separable from
+    those observers' own intercepts.
+
+    Parameters
+    ----------
+    data : DataFrame
+        One row a rating, with ``observer`` and each term's column.
+    terms : tuple
+        The fixed terms (see :func:`fixed_design`).
+    """
+    warnings = []
+    for term in terms:
+        name = term[0] if isinstance(term, tuple) else term
+        if data[name].nunique() < 2 or data.groupby("observer")[name].nunique().max() > 1:
+            continue
+        per_level = data.groupby(name)["observer"].nunique().sort_index()
+        if per_level.min() >= FEW_OBSERVERS:
+            continue
+        shown = "viewpoint_deg" if name == VIEWPOINT_TERM else name
+        counts = ", ".join(f"{level}: {n} observer{'s' if n != 1 else ''}"
+                           for level, n in per_level.items())
+        warnings.append(
+            f"{shown} is constant within every observer ({counts}): its effect is not separable "
+            f"from those observers' own intercepts (it is estimated against the observer "
+            f"variance, and a level with fewer than {FEW_OBSERVERS} observers says more about "
+            "its observers than about the " + shown + "); read its estimate with care, or have "
+            "observers rate at every level")
+    return warnings
+
+
 def _summary(model: ViewpointModel, residual: float) -> str:
+    width = max(24, 2 + max((len(t) for t in model.fixed["term"]), default=0))
+    rule = "-" * (width + 54)
     lines = [
         f"Linear mixed model, REML: {model.n_ratings} ratings, {model.n_observers} observers, "
         f"{model.n_walkers} walkers",
         f"Residual variance: {residual:.4f}   REML log-likelihood: {model.log_likelihood:.4f}   "
         f"Converged: {'yes' if model.converged else 'NO'}",
-        "-" * 78,
-        f"{'':<24}{'Coef.':>9}{'Std.Err.':>10}{'z':>9}{'P>|z|':>8}{'[0.025':>9}{'0.975]':>9}",
-        "-" * 78,
+        rule,
+        f"{'':<{width}}{'Coef.':>9}{'Std.Err.':>10}{'z':>9}{'P>|z|':>8}{'[0.025':>9}{'0.975]':>9}",
+        rule,
     ]
     for r in model.fixed.itertuples():
-        lines.append(f"{r.term:<24}{r.estimate:9.3f}{r.se:10.3f}{r.z:9.3f}{r.p:8.3f}"
+        lines.append(f"{r.term:<{width}}{r.estimate:9.3f}{r.se:10.3f}{r.z:9.3f}{r.p:8.3f}"
                      f"{r.ci_low:9.3f}{r.ci_high:9.3f}")
     for name in ("observer", "walker"):
         if name in model.variance_se:
             se = model.variance_se[name]
-            lines.append(f"{name + ' Var':<24}{model.variances[name]:9.3f}"
+            lines.append(f"{name + ' Var':<{width}}{model.variances[name]:9.3f}"
                          f"{'' if not np.isfinite(se) else f'{se:10.3f}'}")
-    lines += ["-" * 78, "Std.Err. of a variance: from the observed information of the REML "
+    lines += [rule, "Std.Err. of a variance: from the observed information of the REML "
               "log-likelihood in the variances (none for a variance estimated as 0)."]
     return "\n".join(lines)
 
@@ -229,7 +278,7 @@ def fit_viewpoint_model(trials: pd.DataFrame, scale: str, terms: tuple | None = 
                            int(data["walker_id"].nunique()), fixed, variances, chi2,
                            len(contrasts), float(stats.chi2.sf(chi2, len(contrasts))),
                            fit.converged, "", notes, fit.variance_se, fit.log_likelihood,
-                           formula=formula)
+                           formula=formula, warnings=between_observer_warnings(data, terms))
     model.summary = _summary(model, fit.variances["residual"])
     return model
 
@@ -268,6 +317,7 @@ def viewpoint_text(models: list[ViewpointModel]) -> str:
                   f"{m.n_walkers} walkers", "=" * 78]
         if m.formula != "score ~ C(viewpoint)":
             lines.append(f"Lab and online sessions: {m.formula} (platform online against lab)")
+        lines += [f"WARNING: {warning}" for warning in m.warnings]
         lines += [m.summary.rstrip(), ""]
         if m.problem:
             lines.append("")

@@ -551,3 +551,26 @@ def test_no_complete_session_yet_gives_attribute_axes_and_says_why(tmp_path, sma
     assert "1 session file from 1 observer in" in report
     assert (tmp_path / "out" / "figures" / "explained_variance.png").is_file()
     assert not (tmp_path / "out" / "figures" / "score_distributions.png").exists()
+
+
+def test_a_platform_confounded_with_one_observer_is_warned_about(tmp_path, small_set,
+                                                                  small_set_dir, capsys):
+    """One observer sat online, the others in the lab: the CLI and viewpoint_effects.txt warn
+    that the platform effect is that observer's own intercept, and the table holds the term."""
+    ratings = tmp_path / "ratings"
+    simulate_study(ratings, small_set.ids, {"happy:sad": np.linspace(-1, 1, 8)},
+                   observers_per_scale=4, simulated=False, walker_set_dir=small_set_dir)
+    observers = sorted(p.name for p in ratings.glob("sub-*"))
+    for sidecar in (ratings / observers[-1]).rglob("*_beh.json"):
+        document = json.loads(sidecar.read_text())
+        sidecar.write_text(json.dumps({**document, "platform": "online"}))
+    assert _run(ratings, small_set_dir, tmp_path / "out") == 0
+    printed = capsys.readouterr().out
+    warning = (f"platform is constant within every observer (lab: {len(observers) - 1} "
+               "observers, online: 1 observer): its effect is not separable from those "
+               "observers' own intercepts")
+    assert f"WARNING: viewpoint model of happy:sad: {warning}" in printed
+    text = (tmp_path / "out" / "viewpoint_effects.txt").read_text()
+    assert f"WARNING: {warning}" in text
+    row = next(line for line in text.splitlines() if line.startswith("C(platform"))
+    assert row.startswith("C(platform, Treatment('lab'))[T.online]  ") and len(row.split()) == 8

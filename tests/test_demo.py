@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -43,6 +44,11 @@ def test_demo_runs_the_whole_study(tmp_path, capsys, monkeypatch):
     for section in ("1. The data", "Reliability", "Viewpoint effects", "Axes",
                     "simulated observers", "Settings and software"):
         assert section in report, section
+    # the report and the run's manifest quote the command the demo ran, as if typed
+    typed = f"eigenwalkers analyse --ratings {out / 'ratings'} --walkers "
+    assert f"<code>{typed}" in report and "--permutations 50 --no-animations</code>" in report
+    manifest = json.loads((out / "analysis" / "analysis-run.json").read_text(encoding="utf-8"))
+    assert manifest["command"].startswith(typed), manifest["command"]
     for axis in ("happy", "nervous", "sex", "weight_kg"):
         assert f"axis_{axis}_walkers.png" in report
     assert (out / "viewer.html").stat().st_size > 20_000

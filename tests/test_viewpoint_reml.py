@@ -160,3 +160,40 @@ def test_scores_explained_by_the_observers_are_not_fitted():
     assert model.problem.startswith("the fixed effects and the observer and walker levels explain "
                                     "every score exactly")
     assert "Not fitted: the fixed effects and the observer" in viewpoint_text([model])
+
+
+def test_a_between_observer_platform_with_few_observers_is_warned_about():
+    """Platform constant within each observer and one observer online: the platform effect is
+    that observer's intercept; the model says so with the observers per level, the table's
+    columns hold the long term name, and a platform that varies within observers is not warned."""
+    trials = _ratings(6, 20, seed=12)
+    trials["platform"] = np.where(trials["observer"] == "06", "online", "lab")
+    model = fit_viewpoint_model(trials, "happy:sad")
+    assert model.formula == "score ~ C(viewpoint) + C(platform, Treatment('lab'))"
+    assert model.warnings == [
+        "platform is constant within every observer (lab: 5 observers, online: 1 observer): its "
+        "effect is not separable from those observers' own intercepts (it is estimated against "
+        "the observer variance, and a level with fewer than 5 observers says more about its "
+        "observers than about the platform); read its estimate with care, or have observers "
+        "rate at every level"]
+    text = viewpoint_text([model])
+    assert f"WARNING: {model.warnings[0]}" in text
+    lines = text.splitlines()
+    header = next(line for line in lines if "Coef." in line)
+    rows = [line for line in lines if line.startswith(("Intercept", "C(viewpoint)", "C(platform"))]
+    assert len(rows) == 4
+    for row in rows:  # every number sits under its column's heading
+        term, *numbers = row.rsplit(maxsplit=6)
+        assert len(numbers) == 6 and term.startswith(("Intercept", "C(")), row
+        assert len(row) == len(header), (row, header)
+    assert len(next(line for line in lines if line.startswith("---"))) == len(header)
+
+    within = trials.copy()  # observer 06 rated the 90° views in the lab
+    within.loc[(within["observer"] == "06") & (within["viewpoint_deg"] == 90), "platform"] = "lab"
+    assert fit_viewpoint_model(within, "happy:sad").warnings == []
+    many = trials.assign(platform=np.where(trials["observer"] <= "03", "online", "lab"))
+    assert "online: 3 observers" in fit_viewpoint_model(many, "happy:sad").warnings[0]
+    assert "lab: 3 observers" in fit_viewpoint_model(many, "happy:sad").warnings[0]
+    ten = _ratings(10, 10, seed=13)
+    ten["platform"] = np.where(ten["observer"] <= "05", "online", "lab")
+    assert fit_viewpoint_model(ten, "happy:sad").warnings == []
