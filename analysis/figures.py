@@ -209,11 +209,76 @@ def axis_walkers(space: EigenwalkerSpace, result: AxisResult, path: Path, *,
     return Path(path)
 
 
+def _overlaps(box, boxes) -> bool:
+    return any(box.overlaps(other) for other in boxes)
+
+
+def place_labels(figure, axes, points: np.ndarray, labels: list[str], *, fontsize: float = 6,
+                 marker_radius: float = 2.5) -> list[str]:
+    """Label the points (data coordinates) so that no two labels overlap; returns the labels
+    left out.
+
+    The figure's layout is computed once and then frozen, so the labels are placed where they will
+    be drawn. Each label (in the given order, so the first ones are placed where they like) goes
+    just right of its point if that spot is free, else to the nearest free spot on a ladder of
+    heights right or left of the point, joined to it by a thin line; a label with no free spot
+    inside the axes is left out. The legend and the labelled points (markers of
+    ``marker_radius`` points) count as taken.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.transforms import Bbox
+
+    if not len(labels):
+        return []
+    canvas = FigureCanvasAgg(figure)
+    figure.draw_without_rendering()
+    figure.set_layout_engine("none")  # the positions measured now are the positions drawn
+    renderer = canvas.get_renderer()
+    frame = axes.get_window_extent(renderer)
+    taken = [legend.get_window_extent(renderer) for legend in [axes.get_legend()] if legend]
+    scale = figure.dpi / 72  # offsets in points, boxes in pixels
+    radius = marker_radius * scale
+    taken += [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius)
+              for x, y in axes.transData.transform(points)]
+    left_out = []
+    for (x, y), label in zip(points, labels, strict=True):
+        text = axes.annotate(label, (x, y), fontsize=fontsize, xytext=(3, 2),
+                             textcoords="offset points")
+        box = text.get_window_extent(renderer)
+        width, height = box.width / scale, box.height / scale
+        ladder = [(3, 2), (-3 - width, 2), *((dx, 2 + sign * step * (height + 1))
+                                             for step in range(1, 13) for sign in (1, -1)
+                                             for dx in (6, -6 - width))]
+        for dx, dy in ladder:
+            text.xyann = (dx, dy)
+            box = text.get_window_extent(renderer)
+            if (box.x0 >= frame.x0 and box.x1 <= frame.x1 and box.y0 >= frame.y0
+                    and box.y1 <= frame.y1 and not _overlaps(box, taken)):
+                break
+        else:
+            text.remove()
+            left_out.append(label)
+            continue
+        taken.append(box)
+        if (dx, dy) != (3, 2):
+            text.remove()
+            text = axes.annotate(label, (x, y), fontsize=fontsize, xytext=(dx, dy),
+                                 textcoords="offset points",
+                                 arrowprops={"arrowstyle": "-", "color": "0.55", "lw": 0.5,
+                                             "shrinkA": 0, "shrinkB": 2})
+    return left_out
+
+
 def population_map(population: PopulationReference, predictions: pd.DataFrame, path: Path
                    ) -> Path:
     """Distance and residual of the predicted walkers against the training walkers left out one at a
     time, with the flag limits (log scales). The residual is in multiples of the training walkers'
-    median (left out), as in the report's table."""
+    median (left out), as in the report's table.
+
+    Every predicted walker is labelled where its label overlaps no other
+    (:func:`place_labels`): flagged walkers first, then the others from the farthest in; a label
+    moved off its point is joined to it by a line, and labels that find no room are left out and
+    counted in the figure (every walker is in ``predictions.csv``)."""
     n, k, flag_p = population.n_walkers, population.n_components, population.flag_p
     residual = population.residual
     d_limit = distance_limit(n, k, flag_p)
@@ -230,9 +295,6 @@ def population_map(population: PopulationReference, predictions: pd.DataFrame, p
             axes.scatter(predictions.loc[mask, "distance"],
                          predictions.loc[mask, "residual"] / median, s=22, color=colour,
                          label=label)
-    for row in predictions.itertuples(index=False):
-        axes.annotate(str(row.walker_id), (row.distance, row.residual / median), fontsize=6,
-                      xytext=(3, 2), textcoords="offset points")
     axes.axvline(d_limit, color="#b8336a", lw=0.8, ls="--")
     if r_limit > 0:
         axes.axhline(r_limit, color="#b8336a", lw=0.8, ls="--")
@@ -248,4 +310,13 @@ def population_map(population: PopulationReference, predictions: pd.DataFrame, p
     axes.set_ylabel("residual outside the eigenwalkers\n(× the training walkers' median)")
     axes.set_title(f"Out of the training population: dashed lines at p = {flag_p:g}", fontsize=10)
     axes.legend(fontsize=7)
+    order = np.lexsort((-predictions["distance"].to_numpy(float), ~flagged))
+    points = np.column_stack([predictions["distance"].to_numpy(float),
+                              predictions["residual"].to_numpy(float) / median])[order]
+    left_out = place_labels(figure, axes, points,
+                            [str(w) for w in predictions["walker_id"].to_numpy()[order]])
+    if left_out:
+        axes.text(0.99, 0.01, f"{len(left_out)} crowded label{'s' if len(left_out) > 1 else ''} "
+                  "left out; every walker is in predictions.csv", transform=axes.transAxes,
+                  ha="right", va="bottom", fontsize=6, color="0.35")
     return _save(figure, path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import json
 import logging
 import math
@@ -470,3 +471,60 @@ def test_prediction_figure_shows_the_residual_in_the_tables_ratio(trained, tmp_p
     assert "median" in axes.get_ylabel()
     predicted = axes.collections[1].get_offsets()[:, 1]
     np.testing.assert_allclose(np.sort(predicted), np.sort(frame["residual_ratio"]), rtol=1e-12)
+
+
+def _crowded(frame: pd.DataFrame) -> pd.DataFrame:
+    """30 walkers in tight clusters (as CMU's 07_0x walks, 08_06/08_08, 05_01/06_01), two
+    flagged."""
+    rng = np.random.default_rng(5)
+    rows = []
+    for subject, (distance, residual, n) in enumerate(((3.0, 1.0, 12), (3.4, 1.05, 2),
+                                                       (5.0, 0.8, 2), (2.0, 1.3, 8),
+                                                       (12.0, 3.0, 4), (1.5, 0.6, 2))):
+        for k in range(n):
+            row = frame.iloc[0].copy()
+            row["walker_id"] = f"{subject + 5:02d}_{k + 1:02d}"
+            row["distance"] = distance * (1 + rng.normal(0, 0.01))
+            row["residual"] = residual * (1 + rng.normal(0, 0.01))
+            row["extrapolation"] = distance > 10 and k < 2
+            rows.append(row)
+    return pd.DataFrame(rows).reset_index(drop=True)
+
+
+def test_prediction_figure_labels_do_not_overlap(trained, tmp_path, monkeypatch):
+    """In a crowded map every label is drawn without overlapping another (their boxes from the
+    renderer), each one near its own point; labels off their point get a line to it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Annotation, Text
+
+    from analysis import figures
+
+    model = trained["analysis"].prediction_model()
+    frame = predict_walkers(model, read_walker_set(trained["new"]))
+    median = model.population.residual.loo_median
+    crowded = _crowded(frame.assign(residual=frame["residual"]))
+    crowded["residual"] *= median
+    drawn = {}
+    real_save = figures._save
+    monkeypatch.setattr(figures, "_save", lambda figure, path: drawn.setdefault(
+        "figure", figure) and real_save(figure, path))
+    figures.population_map(model.population, crowded, tmp_path / "map.png")
+    figure = drawn["figure"]
+    renderer = FigureCanvasAgg(figure).get_renderer()
+    figure.draw(renderer)
+    axes = figure.axes[0]
+    labels = [t for t in axes.texts if isinstance(t, Annotation)]
+    assert sorted(t.get_text() for t in labels) == sorted(crowded["walker_id"])
+    boxes = [Text.get_window_extent(t, renderer) for t in labels]  # the text, not its line
+    for i, j in itertools.combinations(range(len(boxes)), 2):
+        assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(), labels[j].get_text())
+    frame_box = axes.get_window_extent(renderer)
+    legend = axes.get_legend().get_window_extent(renderer)
+    for label, box in zip(labels, boxes, strict=True):
+        assert frame_box.x0 <= box.x0 and box.x1 <= frame_box.x1 and not box.overlaps(legend)
+        x, y = axes.transData.transform(label.xy)
+        assert abs(box.y0 - y) < 120 and min(abs(box.x0 - x), abs(box.x1 - x)) < 15, label
+        moved = label.xyann != (3, 2)
+        assert (label.arrow_patch is not None) == moved, label.get_text()
+    assert sum(label.arrow_patch is not None for label in labels) >= 10
+    assert (tmp_path / "map.png").stat().st_size > 10_000
