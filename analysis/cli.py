@@ -23,9 +23,11 @@ from stimuli.cliutils import (
 from stimuli.space import EigenwalkerSpace
 from stimuli.walkerset import WalkerSetError, read_walker_set
 
+from . import figures as fig
 from .output import check_out_dir, write_outputs, written_summary
 from .pipeline import run_analysis
 from .predict import check_out_file, check_same_space, predict_walkers, read_model, write_predictions
+from .progress import progress_lines
 from .ratings import DROPPED_FRAMES, UNBALANCED, RatingsError
 from .report import count
 
@@ -122,20 +124,52 @@ def _print_axes(analysis) -> None:
           "allows)")
 
 
+def _print_reliability(analysis) -> None:
+    """One line a rated scale: the reliability of the mean ratings the axes are fitted to
+    (viewpoint 'all': each observer's mean over the viewpoints) and of one observer."""
+    table = analysis.reliability
+    if analysis.ratings is None or not len(table):
+        return
+    print("reliability (walkers rated by observers, mean over viewpoints; 95% CI):")
+    for r in table[table["viewpoint"] == "all"].itertuples(index=False):
+        print(f"  {r.scale:<18} ICC(2,k) = {_interval(r, 'icc2_k')}, ICC(2,1) = "
+              f"{_interval(r, 'icc2_1')}, Cronbach's α = {_interval(r, 'cronbach_alpha')} "
+              f"({count(r.n_observers, 'observer')}, {count(r.n_walkers, 'walker')})")
+
+
+def _interval(row, name: str) -> str:
+    value, low, high = (getattr(row, name + suffix) for suffix in ("", "_low", "_high"))
+    if not math.isfinite(value):
+        return "-"
+    return f"{value:.2f}" + (f" [{low:.2f}, {high:.2f}]" if math.isfinite(low) else "")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     inputs = tuple(p for p in (args.ratings, args.walkers, args.predict) if p is not None)
+    if args.figure_format and args.no_figures:
+        raise ValueError(f"--figure-format {args.figure_format[0]} writes the figures in another "
+                         "format too, but --no-figures draws none; give one or the other.")
     check_out_dir(args.out, overwrite=args.overwrite, protected=inputs)
-    analysis = run_analysis(args.ratings, args.walkers, n_components=args.components,
-                            n_permutations=args.permutations,
-                            include_simulated=args.include_simulated, seed=args.seed,
-                            n_buttons=args.buttons, predict_dir=args.predict,
-                            schedule=args.schedule, groups=args.groups,
-                            normalise_size=args.normalise_size)
-    command = f"{args.prog} " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    write_outputs(analysis, args.out, figures=not args.no_figures,
-                  animations=not (args.no_figures or args.no_animations),
-                  overwrite=args.overwrite, command=command)
+    with progress_lines(enabled=args.verbose == 0) as progress:
+        progress.stage(f"reading {args.walkers}" + (f" and the sessions in {args.ratings}"
+                                                    if args.ratings else ""))
+        analysis = run_analysis(args.ratings, args.walkers, n_components=args.components,
+                                n_permutations=args.permutations,
+                                include_simulated=args.include_simulated, seed=args.seed,
+                                n_buttons=args.buttons, predict_dir=args.predict,
+                                schedule=args.schedule, groups=args.groups,
+                                normalise_size=args.normalise_size)
+        command = f"{args.prog} " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        drawn = "" if args.no_figures else ", figures" + ("" if args.no_animations
+                                                          else " and animations")
+        progress.stage(f"{count(len(analysis.axes), 'axis')} fitted; writing the tables{drawn} "
+                       f"and the report into {args.out}/")
+        formats = args.figure_format or ()
+        with fig.figure_options(formats, on_written=progress.figure):
+            write_outputs(analysis, args.out, figures=not args.no_figures,
+                          animations=not (args.no_figures or args.no_animations),
+                          overwrite=args.overwrite, command=command)
 
     _print_data(analysis.ratings)
     for warning in analysis.warnings:
@@ -143,6 +177,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"eigenwalker space: {analysis.space.n_walkers_} walkers, "
           f"{analysis.space.n_components_} components, "
           f"{100 * analysis.space.explained_variance_ratio_.sum():.1f}% of the variance")
+    _print_reliability(analysis)
     _print_axes(analysis)
     for name, reason in analysis.skipped_axes:
         print(f"no axis {name}: {reason}")
@@ -228,6 +263,10 @@ def build_parser(prog: str = "python -m analysis") -> argparse.ArgumentParser:
                      help="replace OUT_DIR if an earlier 'analysis run' wrote it (it holds that "
                           "run's analysis-run.json and nothing else)")
     run.add_argument("--no-figures", action="store_true", help="no figures or animations")
+    run.add_argument("--figure-format", choices=fig.FIGURE_FORMATS, action="append",
+                     metavar="{svg,pdf}",
+                     help="also write every figure as SVG or PDF (vector, for papers) beside its "
+                          "PNG (200 dpi); give it twice for both")
     run.add_argument("--no-animations", action="store_true", help="no GIF animations")
     run.add_argument("--predict", metavar="NEW_SET_DIR",
                      help="also read the axes off the walkers of this set (predictions.csv and a "

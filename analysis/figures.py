@@ -2,11 +2,20 @@
 
 Each function draws one figure into a new file and returns its path. Figures are made with
 :class:`matplotlib.figure.Figure` directly (no pyplot state), so they are safe in any process.
+PNGs are written at :data:`DPI` (200 pixels an inch, for print; the report shows them at half
+their pixel size). Inside :func:`figure_options` each figure is also written as SVG or PDF beside
+its PNG (vector text, lines and dots, for papers), and a callback hears of every file written
+(the command's progress).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import re
+from collections.abc import Callable, Iterator, Sequence
+from contextvars import ContextVar
+from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
 
@@ -14,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from stimuli.axes import synthesize
+from stimuli.checks import check_option
 from stimuli.reference import PopulationReference
 from stimuli.render import default_times, render_grid
 from stimuli.space import EigenwalkerSpace
@@ -28,17 +38,78 @@ logger = logging.getLogger(__name__)
 VIEW_COLOURS = ("#1b6ca8", "#e08a1e", "#3a9a48", "#b8336a", "#6b4c9a")
 GRID_ALPHAS = (-3.0, 0.0, 3.0)
 GRID_AZIMUTHS = (0.0, 30.0, 90.0)
+DPI = 200
+"""Pixels an inch of every PNG (the figures' sizes are in inches: a 6.4-inch figure is 1280 pixels
+wide)."""
+FIGURE_FORMATS = ("svg", "pdf")
+"""What :func:`figure_options` may add beside each PNG (``analysis run --figure-format``)."""
+GRID_PANEL_PX = 400
+GRID_DOT_PX = 12.0
+"""A walker grid's panels (pixels at :data:`DPI`: 2 inches) and dots (3% of a panel, 1.5 mm in
+print at 200 dpi)."""
+POLES = {"sex": ("more female", "more male"), "weight_kg": ("lighter", "heavier"),
+         "age_years": ("younger", "older")}
+"""What the low and the high end of an attribute axis are (a rated axis's are its scale's poles)."""
+
+
+@dataclass(frozen=True)
+class FigureOptions:
+    """What :func:`figure_options` sets: vector formats written beside each PNG, and a callback
+    called with the path of every file written."""
+
+    formats: tuple[str, ...] = ()
+    on_written: Callable[[Path], None] | None = None
+
+
+_OPTIONS: ContextVar[FigureOptions | None] = ContextVar("figure_options", default=None)
+
+
+def _options() -> FigureOptions:
+    return _OPTIONS.get() or FigureOptions()
+
+
+@contextlib.contextmanager
+def figure_options(formats: Sequence[str] = (),
+                   on_written: Callable[[Path], None] | None = None) -> Iterator[FigureOptions]:
+    """While the context lasts, every figure of this module is also written in each of
+    ``formats`` (of :data:`FIGURE_FORMATS`) beside its PNG, same name, and ``on_written`` is
+    called with each file written (PNG, vector copy or animation).
+
+    Raises
+    ------
+    stimuli.checks.ParameterError
+        For a format not in :data:`FIGURE_FORMATS`.
+    """
+    for name in formats:
+        check_option("figure_format", name, FIGURE_FORMATS)
+    token = _OPTIONS.set(FigureOptions(tuple(dict.fromkeys(formats)), on_written))
+    try:
+        yield _options()
+    finally:
+        _OPTIONS.reset(token)
+
+
+def _written(path: Path) -> None:
+    callback = _options().on_written
+    if callback is not None:
+        callback(Path(path))
 
 
 def _figure(width: float, height: float):
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width, height), dpi=100, layout="constrained")
+    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
 
 
 def _save(figure, path: Path) -> Path:
-    figure.savefig(path, dpi=100)
+    figure.savefig(path, dpi=DPI)
     logger.info("Wrote %s", path)
+    _written(path)
+    for name in _options().formats:
+        copy = Path(path).with_suffix(f".{name}")
+        figure.savefig(copy, format=name)
+        logger.info("Wrote %s", copy)
+        _written(copy)
     return path
 
 
@@ -190,23 +261,56 @@ def k_sensitivity(table: pd.DataFrame, path: Path) -> Path:
     return _save(figure, path)
 
 
+def poles(result: AxisResult) -> tuple[str, str]:
+    """The words for the low and the high end of an axis: a rated axis's scale's poles (``"more
+    sad"``, ``"more happy"``), an attribute's from :data:`POLES`, else "less"/"more" and the name."""
+    axis = result.axis
+    if axis.name in POLES and axis.kind == "attribute":
+        return POLES[axis.name]
+    scale = re.search(r"\bon ([a-z]+):([a-z]+)\b", axis.target) if axis.kind == "rating" else None
+    if scale is not None and scale.group(1) == axis.name:
+        return f"more {scale.group(2)}", f"more {scale.group(1)}"
+    return f"less {axis.name}", f"more {axis.name}"
+
+
+def grid_labels(result: AxisResult, alphas: Sequence[float] = GRID_ALPHAS) -> list[str]:
+    """The rows of an axis's walker grid: ``"−3 SD (more sad)"``, ``"mean"``, ``"+3 SD (more
+    happy)"`` (a true minus sign)."""
+    low, high = poles(result)
+    return [f"{a:+g}".replace("-", "\u2212") + f" SD ({high if a > 0 else low})" if a else "mean"
+            for a in alphas]
+
+
 def axis_walkers(space: EigenwalkerSpace, result: AxisResult, path: Path, *,
-                 panel_px: int = 200, direction: str = "filter", **options) -> Path:
-    """Point-light walkers at α = −3, 0, +3 SD (rows) from 0°, 30°, 90° (columns): PNG or GIF.
+                 panel_px: int = GRID_PANEL_PX, direction: str = "filter", **options) -> Path:
+    """Point-light walkers at α = −3, 0, +3 SD (rows, named with the axis's poles) from 0°, 30°,
+    90° (columns): PNG (at :data:`DPI`, with SVG/PDF copies inside :func:`figure_options`) or GIF.
 
     ``direction``: along the axis's filter or its pattern. An animation shows two gait cycles of
     the mean walker (so that the middle row loops seamlessly); the other rows walk at their own
-    gait frequencies.
+    gait frequencies. ``options`` go to :func:`stimuli.render.render_grid`; a still's dots are
+    :data:`GRID_DOT_PX` unless given.
     """
     vectors = [synthesize(space, {result.axis.name: a}, axes=[result.axis], direction=direction)
                for a in GRID_ALPHAS]
-    labels = [f"{a:+g} SD" if a else "mean" for a in GRID_ALPHAS]
-    if Path(path).suffix.lower() != ".png" and "times" not in options:
+    labels = grid_labels(result)
+    path = Path(path)
+    still = path.suffix.lower() == ".png"
+    if still:
+        options.setdefault("dpi", DPI)
+        options.setdefault("dot_px", GRID_DOT_PX)
+    elif "times" not in options:
         options["times"] = default_times([vectors[GRID_ALPHAS.index(0.0)]],
                                          options.get("fps", 25.0))
     render_grid(vectors, path, row_labels=labels, azimuths_deg=GRID_AZIMUTHS, panel_px=panel_px,
                 **options)
-    return Path(path)
+    _written(path)
+    for name in _options().formats if still else ():
+        copy = path.with_suffix(f".{name}")
+        render_grid(vectors, copy, row_labels=labels, azimuths_deg=GRID_AZIMUTHS,
+                    panel_px=panel_px, **options)
+        _written(copy)
+    return path
 
 
 def population_map(population: PopulationReference, predictions: pd.DataFrame, path: Path

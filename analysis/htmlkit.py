@@ -85,13 +85,44 @@ def table(header: list[str], rows: list[list]) -> str:
     return f'<div class="table"><table><tr>{head}</tr>{body}</table></div>'
 
 
+SCREEN_DPI = 100
+"""Pixels an inch a figure is shown at: a PNG recorded at more (the figures' 200) is shown at that
+fraction of its pixel width, the size it had at 100 dpi, and stays sharp on a high-density screen."""
+
+
+def png_width(content: bytes) -> int | None:
+    """The width to show a PNG at, in CSS pixels, when it records more than :data:`SCREEN_DPI`
+    pixels an inch (its pHYs chunk, in pixels a metre); None otherwise (shown at its own size)."""
+    if content[:8] != b"\x89PNG\r\n\x1a\n":
+        return None
+    width = int.from_bytes(content[16:20], "big")
+    offset = 8
+    while offset + 8 <= len(content):
+        length = int.from_bytes(content[offset:offset + 4], "big")
+        kind = content[offset + 4:offset + 8]
+        if kind == b"pHYs" and length == 9:
+            body = content[offset + 8:offset + 17]
+            per_metre, unit = int.from_bytes(body[:4], "big"), body[8]
+            dpi = per_metre * 0.0254
+            return round(width * SCREEN_DPI / dpi) if unit == 1 and dpi > SCREEN_DPI + 1 else None
+        if kind in (b"IDAT", b"IEND"):
+            return None
+        offset += 12 + length
+    return None
+
+
 def image(path: Path | None, alt: str, css: str = "") -> str:
-    """An ``<img>`` with the file embedded as a data URI ('' without a file)."""
+    """An ``<img>`` with the file embedded as a data URI ('' without a file); a PNG of more than
+    :data:`SCREEN_DPI` is given the width it has at that (:func:`png_width`)."""
     if path is None:
         return ""
     kind = "gif" if path.suffix == ".gif" else "png"
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    content = path.read_bytes()
+    data = base64.b64encode(content).decode("ascii")
     extra = f' class="{css}"' if css else ""
+    width = png_width(content) if kind == "png" else None
+    if width is not None:
+        extra += f' width="{width}"'
     return f'<img{extra} alt="{e(alt)}" src="data:image/{kind};base64,{data}">'
 
 

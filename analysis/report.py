@@ -1,8 +1,15 @@
-"""The HTML report: one self-contained page (figures embedded) to read from top to bottom."""
+"""The HTML report: one self-contained page (figures embedded) to read from top to bottom.
+
+It opens with the results (the axes, the reliability of the ratings, the viewpoint effects, the
+predicted walkers) and then gives what they rest on (the eigenwalker space, the data: sessions and
+exclusions, the settings and software). :data:`SECTIONS` is that order; :func:`build_report`
+numbers the sections.
+"""
 
 from __future__ import annotations
 
 import platform
+import re
 import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -83,12 +90,12 @@ def _frames_cell(s) -> str:
 def _data_section(a: Analysis, figures: dict) -> str:
     if a.ratings is None:
         return "\n".join([
-            "<h2>1. The data</h2>",
+            "<h2>The data</h2>",
             f"<p>No ratings: an analysis of the attributes in <code>walkers.csv</code> only. "
             f"Walker set: <code>{_e(a.walker_set.path)}</code> ({len(a.walker_set)} walkers).</p>",
             "<h3>Exclusions</h3><ul>", *(_axis_exclusions(a) or ["<li>None.</li>"]), "</ul>"])
     data, sessions, trials = a.ratings, a.ratings.sessions, a.ratings.trials
-    out = ["<h2>1. The data</h2>"]
+    out = ["<h2>The data</h2>"]
     per_scale = sessions.groupby("scale")["observer"].nunique()
     out.append(f"<p>{count(len(sessions), 'session file')} from "
                f"{count(sessions['observer'].nunique(), 'observer')} "
@@ -178,7 +185,7 @@ def _confound_text(a: Analysis) -> str:
 
 def _space_section(a: Analysis, figures: dict) -> str:
     s = a.space
-    return ("<h2>2. The eigenwalker space</h2>"
+    return ("<h2>The eigenwalker space</h2>"
             f"<p>{s.n_walkers_} walkers linearised (second-order Fourier fit, phase-aligned) and "
             f"reduced to {s.n_components_} eigenwalkers, which hold "
             f"{100 * s.explained_variance_ratio_.sum():.1f}% of the variance of the walker "
@@ -197,9 +204,9 @@ def _warnings(a: Analysis) -> str:
 
 def _reliability_section(a: Analysis, figures: dict) -> str:
     if a.ratings is None:
-        return "<h2>3. Reliability</h2><p>No ratings were analysed.</p>"
+        return "<h2>Reliability</h2><p>No ratings were analysed.</p>"
     t = a.reliability
-    out = ["<h2>3. Reliability</h2>",
+    out = ["<h2>Reliability</h2>",
            "<p>Walkers are the targets and observers the raters. ICC(2,1) and ICC(2,k): absolute "
            "agreement of one observer and of the mean of the k observers (two-way random); "
            "ICC(3,k): consistency of the mean (two-way mixed); 95% confidence intervals in "
@@ -223,7 +230,7 @@ def _reliability_section(a: Analysis, figures: dict) -> str:
 
 
 def _viewpoint_section(a: Analysis) -> str:
-    out = ["<h2>4. Viewpoint effects</h2>",
+    out = ["<h2>Viewpoint effects</h2>",
            "<p>Linear mixed model per scale (REML): "
            "<code>score ~ C(viewpoint) + (1 | observer) + (1 | walker)</code>, observers and "
            "walkers crossed. Contrasts are against the "
@@ -300,15 +307,15 @@ def _flag(value: bool) -> str:
 
 
 def prediction_section(a: Analysis, figures: dict) -> str:
-    """Section 6: the walkers of ``--predict``, read off the axes (one table a walker)."""
+    """The section of the walkers of ``--predict``, read off the axes (one table a walker)."""
     frame, population = a.predictions, a.population
     axes = [r.axis for r in a.axes]
     coverage = [f"{_e(ax.name)} {100 * ax.prediction.interval.coverage:.1f}%"
                 for ax in axes if ax.prediction.interval is not None]
-    out = ["<h2>6. Predicted walkers</h2>",
+    out = ["<h2>Predicted walkers</h2>",
            f"<p>The {len(frame)} walkers of <code>{_e(a.predicted_set.path)}</code> were "
            "linearised like the training walkers (same frequency estimation, centring, phase "
-           "alignment and ω scaling) and projected into the eigenwalker space above. "
+           "alignment and ω scaling) and projected into the eigenwalker space of the analysis. "
            "<b>Score</b>: the walker's position along an axis in population SDs (α of mean + α · SD "
            "· direction). <b>Predicted</b>: intercept + scores · c in the axis's unit; for sex the "
            "probability of “male” from a logistic (Platt) calibration of the training walkers' "
@@ -377,10 +384,20 @@ def build_report(a: Analysis, figures: dict[str, Path], files: list[Path], *, co
                 f"{len(a.axes)} axes"
                 + (f", {len(a.predictions)} predicted walkers" if a.predictions is not None else "")
                 + ".</p>")
-    predicted = prediction_section(a, figures) if a.predictions is not None else ""
-    last = 7 if predicted else 6
     version_rows = [[_e(k), _e(v)] for k, v in versions().items()]
     options = [[_e(k), _e(v)] for k, v in a.options.items()]
+    settings = "\n".join([
+        "<h2>Settings and software</h2>", _table(["setting", "value"], options),
+        _table(["software", "version"], version_rows),
+        "<p>Files written beside this report: "
+        + ", ".join(f"<code>{_e(f)}</code>" for f in files) + ".</p>"])
+    by_title = {"Axes": axes_section(a, figures), "Reliability": _reliability_section(a, figures),
+                "Viewpoint effects": _viewpoint_section(a),
+                "Predicted walkers": (prediction_section(a, figures)
+                                      if a.predictions is not None else ""),
+                "The eigenwalker space": _space_section(a, figures),
+                "The data": _data_section(a, figures), "Settings and software": settings}
+    sections = [by_title[title] for title in SECTIONS if by_title[title]]
     parts = [
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>",
         "<title>Eigenwalker analysis</title>", f"<style>{STYLE}</style></head><body>",
@@ -389,13 +406,31 @@ def build_report(a: Analysis, figures: dict[str, Path], files: list[Path], *, co
         + (f": <code>{_e(command)}</code>" if command else "") + "</p>",
         banner, _design_warnings(a.ratings) if a.ratings is not None else "",
         _frame_warnings(a.ratings) if a.ratings is not None else "", _warnings(a), summary,
-        _data_section(a, figures), _space_section(a, figures), _reliability_section(a, figures),
-        _viewpoint_section(a), axes_section(a, figures), predicted,
-        f"<h2>{last}. Settings and software</h2>",
-        _table(["setting", "value"], options),
-        _table(["software", "version"], version_rows),
-        "<p>Files written beside this report: "
-        + ", ".join(f"<code>{_e(f)}</code>" for f in files) + ".</p>",
-        "</body></html>",
+        *numbered(sections), "</body></html>",
     ]
     return "\n".join(p for p in parts if p)
+
+
+SECTIONS = ("Axes", "Reliability", "Viewpoint effects", "Predicted walkers",
+            "The eigenwalker space", "The data", "Settings and software")
+"""The report's sections in their order: the results first, then what they rest on."""
+
+_HEADING = re.compile(r"^(\s*<h2>)(?:\d+\.\s*)?")
+
+
+def numbered(sections: list[str]) -> list[str]:
+    """The sections (HTML, each opening with its ``<h2>``, maybe numbered already) numbered 1, 2,
+    … in the order given.
+
+    Raises
+    ------
+    ValueError
+        If a section does not open with an ``<h2>`` heading (the layout would be wrong).
+    """
+    out = []
+    for number, section in enumerate(sections, 1):
+        if not _HEADING.match(section):
+            raise ValueError(f"Report section {number} does not open with an <h2> heading: "
+                             f"{section[:60]!r}")
+        out.append(_HEADING.sub(rf"\g<1>{number}. ", section, count=1))
+    return out

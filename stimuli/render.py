@@ -1,4 +1,5 @@
-"""Rendering walkers to files: PNG frames, GIF and MP4 animations, grids of walkers.
+"""Rendering walkers to files: PNG frames, GIF and MP4 animations, grids of walkers; SVG and PDF
+stills (vector dots, for papers).
 
 Drawing uses matplotlib's Agg canvas (no display needed); animations are written with imageio (GIF
 through Pillow, MP4 through the ffmpeg binary that the ``imageio-ffmpeg`` package ships: the ``mp4``
@@ -25,6 +26,11 @@ from .vector import check_vector, split_vector
 logger = logging.getLogger(__name__)
 
 FORMATS = (".png", ".gif", ".mp4")
+"""What ``render --out`` writes: a PNG still, a GIF or MP4 animation."""
+VECTOR_FORMATS = (".svg", ".pdf")
+"""Stills with vector dots (:func:`render_panels` only; the figures of ``analysis run
+--figure-format``)."""
+STILL_FORMATS = (".png", *VECTOR_FORMATS)
 STYLES = ("points", "sticks")
 
 
@@ -96,28 +102,32 @@ def default_times(vectors: Sequence[np.ndarray], fps: float, cycles: float = 2.0
     return np.arange(n) * (cycles / float(frequency)) / n
 
 
-def _frames(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_px: int,
-            style: str, inverted: bool, dot_px: float, foreground: str, background: str,
-            progress: bool) -> np.ndarray:
+def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_px: int,
+          style: str, inverted: bool, dot_px: float, foreground: str, background: str,
+          dpi: float):
+    """The figure with every panel at its first time: (figure, canvas, [(points, dots, lines)]).
+
+    Sizes in pixels (panels, dots, sticks) stay pixels at any ``dpi``; text is in points, so a
+    higher ``dpi`` draws it larger in pixels (9-point titles are 12.5 pixels high at 100 dpi, 25
+    at 200)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
-    from tqdm.auto import tqdm
 
     n_rows = math.ceil(len(panels) / n_columns)
-    dpi = 100.0
     figure = Figure(figsize=(n_columns * panel_px / dpi, n_rows * panel_px / dpi), dpi=dpi,
                     facecolor=background)
     canvas = FigureCanvasAgg(figure)
 
     # One scale for all panels: the tallest figure fills 80% of a panel's height (70% below a
-    # title, which then keeps its distance from the head).
+    # title, 62% below a title of two lines, which then keeps its distance from the head).
     extents = [_cycle_points(p) for p in panels]
-    titled = any(p.title for p in panels)
-    fill = 0.7 if titled else 0.8
+    lines = max(len(p.title.splitlines()) for p in panels)
+    titled = lines > 0
+    fill = 0.8 if not titled else 0.7 if lines == 1 else 0.62
     half = 0.5 * max(max(np.ptp(e[..., 0]), np.ptp(e[..., 1])) for e in extents) / fill
 
     artists = []
@@ -135,14 +145,22 @@ def _frames(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel
         points = _screen_points(panel, times, inverted)
         dots = lines = None
         if style == "sticks":
-            lines = LineCollection(segments(points[0]), colors=foreground, linewidths=dot_px / 2)
+            lines = LineCollection(segments(points[0]), colors=foreground,
+                                   linewidths=dot_px / 2 * 100 / dpi)
             axes.add_collection(lines)
-        dots = axes.scatter(points[0, :, 0], points[0, :, 1], s=(0.72 * dot_px) ** 2,
+        dots = axes.scatter(points[0, :, 0], points[0, :, 1], s=(72 / dpi * dot_px) ** 2,
                             c=foreground, linewidths=0)
         artists.append((points, dots, lines))
     figure.subplots_adjust(left=0, right=1, bottom=0, top=0.93 if titled else 1, wspace=0,
                            hspace=0.08 if titled else 0)
+    return figure, canvas, artists
 
+
+def _frames(panels: Sequence[Panel], times: np.ndarray, *, progress: bool, **layout
+            ) -> np.ndarray:
+    from tqdm.auto import tqdm
+
+    figure, canvas, artists = _draw(panels, times, **layout)
     # Blitting: the panels' backgrounds and titles are drawn once; each frame only the dots (and
     # sticks) are drawn over a copy of them.
     moving = [a for _, dots, lines in artists for a in (dots, lines) if a is not None]
@@ -168,8 +186,8 @@ def _frames(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel
 def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarray | None = None,
                   fps: float = 25.0, n_columns: int | None = None, panel_px: int = 320,
                   style: str = "points", inverted: bool = False, dot_px: float = 6.0,
-                  foreground: str = "white", background: str = "black", overwrite: bool = False,
-                  progress: bool = False) -> Path:
+                  foreground: str = "white", background: str = "black", dpi: float = 100.0,
+                  overwrite: bool = False, progress: bool = False) -> Path:
     """Draw walkers to a PNG (one frame) or an animated GIF or MP4.
 
     Parameters
@@ -177,10 +195,11 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
     panels : sequence of Panel
         Walkers and viewpoints, laid out row by row.
     path : path-like
-        Output file; its suffix (.png, .gif, .mp4) decides the format.
+        Output file; its suffix decides the format: a still (.png; .svg or .pdf with vector dots and
+        text, for papers) or an animation (.gif, .mp4).
     times : ndarray, optional
-        Frame times in seconds. Defaults: t = 0 for a PNG; two gait cycles of the first walker for an
-        animation (a seamless loop for one walker).
+        Frame times in seconds. Defaults: t = 0 for a still; two gait cycles of the first walker
+        for an animation (a seamless loop for one walker).
     fps : float
         Frames per second of an animation (1 to 240; at most 50 for a GIF, whose frames last whole
         centiseconds: :func:`gif_frame_ms`).
@@ -196,6 +215,9 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
         Dot diameter in pixels.
     foreground, background : str
         Matplotlib colours of the dots and of the background.
+    dpi : float
+        Pixels per inch (50 to 600): recorded in a PNG, the page size of an SVG or PDF (the
+        picture's pixels over ``dpi``), and the scale of the titles, whose text is 9 points.
     overwrite : bool
         Replace an existing file (refused by default).
     progress : bool
@@ -208,13 +230,14 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
     import imageio.v3 as iio
 
     path = Path(path)
-    suffix = check_option("path suffix", path.suffix.lower(), FORMATS)
+    suffix = check_option("path suffix", path.suffix.lower(), (*FORMATS, *VECTOR_FORMATS))
     if suffix == ".mp4":
         check_mp4_writer()
     check_option("style", style, STYLES)
     check_number("fps", fps, low=1, high=GIF_MAX_FPS if suffix == ".gif" else 240)
     check_number("panel_px", panel_px, low=32, high=4096, integer=True)
     check_number("dot_px", dot_px, low=0.5, high=100)
+    check_number("dpi", dpi, low=50, high=600)
     if not panels:
         raise ValueError("Nothing to render: 'panels' is empty.")
     for k, panel in enumerate(panels):
@@ -229,22 +252,32 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
     if n_columns is None:
         n_columns = len(panels)
     if times is None:
-        times = np.zeros(1) if suffix == ".png" else default_times([p.vector for p in panels], fps)
+        times = (np.zeros(1) if suffix in STILL_FORMATS
+                 else default_times([p.vector for p in panels], fps))
     times = np.atleast_1d(np.asarray(times, dtype=float))
-    if suffix == ".png" and times.shape[0] != 1:
-        raise ValueError(f"A PNG holds one frame; got {times.shape[0]} times.")
+    if suffix in STILL_FORMATS and times.shape[0] != 1:
+        raise ValueError(f"A{'n' if suffix == '.svg' else ''} {suffix[1:].upper()} holds one "
+                         f"frame; got {times.shape[0]} times.")
     if times.ndim != 1 or times.shape[0] == 0 or not np.isfinite(times).all():
         raise ValueError(f"The 'times' parameter must be one or more finite times in seconds, but "
                          f"got {times.tolist()!r}.")
 
-    frames = _frames(panels, times, n_columns=n_columns, panel_px=int(panel_px), style=style,
-                     inverted=inverted, dot_px=dot_px, foreground=foreground,
-                     background=background, progress=progress)
+    layout = {"n_columns": n_columns, "panel_px": int(panel_px), "style": style,
+              "inverted": inverted, "dot_px": dot_px, "foreground": foreground,
+              "background": background, "dpi": float(dpi)}
     path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix in VECTOR_FORMATS:
+        figure = _draw(panels, times, **layout)[0]
+        write_new(path, lambda partial: figure.savefig(partial, format=suffix[1:],
+                                                       facecolor=background),
+                  replace=overwrite)
+        logger.info("Wrote %s", path)
+        return path
+    frames = _frames(panels, times, progress=progress, **layout)
 
     def write(partial: Path) -> None:  # whole or not at all (stimuli.files.write_new)
         if suffix == ".png":
-            iio.imwrite(partial, frames[0], extension=".png")
+            iio.imwrite(partial, frames[0], extension=".png", dpi=(dpi, dpi))
         elif suffix == ".gif":
             grey = (frames[..., :1] == frames).all()  # white on black: no quantising
             iio.imwrite(partial, frames[..., 0] if grey else frames, extension=".gif",
@@ -271,13 +304,20 @@ def render_grid(vectors: Sequence[np.ndarray], path: Path | str, *,
                 **options) -> Path:
     """Draw several walkers (rows) from several viewpoints (columns).
 
-    Typical use: the walkers at α = −3, 0, +3 SD along an axis, from 0°, 30° and 90°.
+    Typical use: the walkers at α = −3, 0, +3 SD along an axis, from 0°, 30° and 90°, labelled
+    with the poles (``"−3 SD (more sad)"``). Each panel's title is its row label and viewpoint, on
+    one line where it fits the panel, else the viewpoint on a second line (for every panel alike).
     """
     if row_labels is not None and len(row_labels) != len(vectors):
         raise ValueError(f"{len(row_labels)} row labels for {len(vectors)} walkers.")
+    labels = list(row_labels) if row_labels is not None else []
+    # Titles are 9 points; a character is about 0.6 of the font size wide.
+    pixels_per_char = 0.6 * 9 * options.get("dpi", 100.0) / 72
+    longest = max((len(f"{label}, {a:g}°") for label in labels for a in azimuths_deg), default=0)
+    joint = ", " if longest * pixels_per_char <= 0.95 * options.get("panel_px", 320) else "\n"
     panels = []
     for i, vector in enumerate(vectors):
         for azimuth in azimuths_deg:
-            label = f"{row_labels[i]}, " if row_labels is not None else ""
+            label = f"{labels[i]}{joint}" if labels else ""
             panels.append(Panel(vector, azimuth, elevation_deg, f"{label}{azimuth:g}°"))
     return render_panels(panels, path, n_columns=len(azimuths_deg), **options)

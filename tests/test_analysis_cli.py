@@ -175,8 +175,10 @@ def test_axes_file_is_what_stimuli_reads(study, analysed):
 
 def test_report_reads_top_to_bottom(analysed):
     report = (analysed[0] / "report.html").read_text()
-    order = ["1. The data", "Exclusions", "2. The eigenwalker space", "3. Reliability",
-             "4. Viewpoint effects", "5. Axes", "6. Settings and software"]
+    # The results first (the axes, the reliability, the viewpoint effects), then what they rest
+    # on (the space, the data), each section numbered.
+    order = ["1. Axes", "2. Reliability", "3. Viewpoint effects", "4. The eigenwalker space",
+             "5. The data", "Exclusions", "6. Settings and software"]
     positions = [report.index(h) for h in order]
     assert positions == sorted(positions)
     assert "simulated observers" not in report
@@ -188,13 +190,13 @@ def test_report_reads_top_to_bottom(analysed):
     assert "s99 session 1 (happy:sad, 0°, 40 of 80 trials)" in report
     # s99 rated only from 0°, and incompletely: an unbalanced design, shown before the data.
     banner = report.index("Unbalanced design")
-    assert banner < report.index("1. The data")
+    assert banner < report.index("1. Axes")
     assert "happy:sad: observer s99 has no complete session from 30° (no session file)" in report
     assert ("happy:sad: observer s99 has no complete session from 0° (its session 1 is incomplete, "
             "40 of 80 trials)") in report
     assert "Vertical hip phase (right hip highest above the left)</b>: phase at which" in report
     # p at the floor is a bound, "p < 0.001", never "p ≤ 0.0010" or "p = 0.0010".
-    axes = report[report.index("<h2>5. Axes</h2>"):]
+    axes = report[report.index("<h2>1. Axes</h2>"):]
     assert "p &lt; 0.001" in axes and "≤" not in axes and "0.0010" not in axes
     # Each axis: its validation both ways, both directions, their cosine and the k-sensitivity.
     assert "space refitted" in axes and "Along the pattern" in axes
@@ -323,7 +325,7 @@ def test_simulated_rows_need_the_option(tmp_path, small_set_dir, small_set, caps
     assert "are marked simulated" in capsys.readouterr().err and not (tmp_path / "a").exists()
     assert _run(ratings, small_set_dir, tmp_path / "b", "--include-simulated") == 0
     report = (tmp_path / "b" / "report.html").read_text()
-    assert report.index('class="banner"') < report.index("1. The data")
+    assert report.index('class="banner"') < report.index("1. Axes")
     assert "This analysis includes 48 ratings of simulated observers" in report
 
 
@@ -511,7 +513,9 @@ def test_os_errors_are_messages_not_tracebacks(tmp_path, small_set_dir, capsys, 
     monkeypatch.setattr(stimuli.outputs, "_RunLock", refuse)
     assert analysis_main(["run", "--walkers", str(small_set_dir), "--out", str(tmp_path / "out"),
                           "--components", "3", "--permutations", "0", "--no-figures"]) == 1
-    assert capsys.readouterr().err == f"error: {tmp_path / 'out'}: Permission denied\n"
+    shown = capsys.readouterr().err  # the progress lines, then the error alone
+    assert shown.endswith(f"\nerror: {tmp_path / 'out'}: Permission denied\n")
+    assert "Traceback" not in shown
 
 
 def test_no_complete_session_yet_gives_attribute_axes_and_says_why(tmp_path, small_set_dir,
@@ -531,7 +535,7 @@ def test_no_complete_session_yet_gives_attribute_axes_and_says_why(tmp_path, sma
     assert f"no axis happy: {reason}" in captured.out
     assert "1 session (0 complete) from 1 observer, 3 trials" in captured.out
     report = (tmp_path / "out" / "report.html").read_text()
-    axes_section = report[report.index("<h2>5. Axes</h2>"):]
+    axes_section = report[report.index("<h2>1. Axes</h2>"):]
     assert f"<li><b>happy</b>: {reason}.</li>" in axes_section
     assert "1 session file from 1 observer in" in report
     assert (tmp_path / "out" / "figures" / "explained_variance.png").is_file()

@@ -405,7 +405,8 @@ def test_run_with_predict_writes_the_csv_and_a_report_section(trained, tmp_path)
     pd.testing.assert_frame_equal(in_run, pd.read_csv(tmp_path / "alone.csv"))
     assert (out / "figures" / "predicted_walkers.png").is_file()
     report = (out / "report.html").read_text()
-    order = ["1. The data", "No ratings: an analysis", "5. Axes", "6. Predicted walkers", "7. Settings"]
+    order = ["1. Axes", "4. Predicted walkers", "5. The eigenwalker space", "6. The data",
+             "No ratings: an analysis", "7. Settings"]
     positions = [report.index(h) for h in order]
     assert positions == sorted(positions)
     for walker_id in in_run["walker_id"]:

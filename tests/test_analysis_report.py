@@ -83,7 +83,7 @@ def test_each_walker_grid_is_shown_once_with_a_caption(reports):
 
 def test_no_table_has_a_blank_column(reports):
     report = _report(reports, "animated")
-    assert "6. Predicted walkers" in report
+    assert "4. Predicted walkers" in report
     headers = re.findall(r"<th(?: class=text)?>(.*?)</th>", report)
     assert headers and all(h.strip() for h in headers)
     rows = re.findall(r"<tr>(.*?)</tr>", report)
@@ -155,7 +155,8 @@ def test_figures_keep_their_aspect_ratio_at_any_width(reports):
             assert image["h"] == pytest.approx(image["w"] * image["nh"] / image["nw"], abs=1.0), where
             assert image["w"] <= image["nw"], where
     # At 1200 px the loadings and the leave-one-out plot of an axis sit side by side, each at its
-    # own size; at 600 px they are stacked, each scaled to the column.
+    # size at 100 dpi (half the pixels of its 200-dpi PNG); at 600 px they are stacked, each scaled
+    # to the column.
     for width, side_by_side in ((1200, True), (600, False)):
         images = measured[width]["images"]
         for i, image in enumerate(images):
@@ -164,7 +165,7 @@ def test_figures_keep_their_aspect_ratio_at_any_width(reports):
                 assert fit["alt"] == "held-out fit"
                 assert (fit["top"] == image["top"]) == side_by_side, (width, image, fit)
                 if side_by_side:
-                    assert (image["w"], fit["w"]) == (image["nw"], fit["nw"])
+                    assert (image["w"], fit["w"]) == (image["nw"] / 2, fit["nw"] / 2)
 
 
 def test_printed_predictions_say_that_ratings_are_clipped(reports, small_set_dir, tmp_path, capsys):

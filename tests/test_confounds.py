@@ -62,8 +62,8 @@ def test_the_cli_and_the_report_name_it(merged, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "WARNING: Possible confound: source explains" in out and "shoulder width" in out
     report = (tmp_path / "out" / "report.html").read_text()
-    assert report.index("Possible confound: source explains") < report.index("1. The data")
-    space_section = report[report.index("2. The eigenwalker space"):report.index("3. Reliab")]
+    assert report.index("Possible confound: source explains") < report.index("1. Axes")
+    space_section = report[report.index("4. The eigenwalker space"):report.index("5. The data")]
     assert "Possible confounds" in space_section and "lab-b (6)" in space_section
 
 

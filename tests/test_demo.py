@@ -40,7 +40,7 @@ def test_demo_runs_the_whole_study(tmp_path, capsys, monkeypatch):
     sessions = sorted((out / "ratings").rglob("*_beh.csv"))
     assert len(sessions) == 18 and len(list((out / "ratings").rglob("*_beh.json"))) == 18
     report = (out / "analysis" / "report.html").read_text(encoding="utf-8")
-    for section in ("1. The data", "Reliability", "Viewpoint effects", "Axes",
+    for section in ("1. Axes", "The data", "Reliability", "Viewpoint effects", "Axes",
                     "simulated observers", "Settings and software"):
         assert section in report, section
     for axis in ("happy", "nervous", "sex", "weight_kg"):

@@ -61,7 +61,7 @@ def test_shared_subjects_without_groups_are_warned_about(walks, tmp_path, capsys
                  "--components", "5", "--permutations", "0", "--no-figures"]) == 0
     assert f"WARNING: {warning}" in capsys.readouterr().out
     report = (tmp_path / "plain" / "report.html").read_text()
-    assert report.index("Run with --groups subject.") < report.index("1. The data")
+    assert report.index("Run with --groups subject.") < report.index("1. Axes")
 
 
 def test_grouped_run(walks, tmp_path, capsys):
