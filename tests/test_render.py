@@ -89,7 +89,8 @@ def test_refusals(tmp_path):
     with pytest.raises(FileExistsError, match="exists; choose a new file name"):
         render_walker(WALKER, path)
     render_walker(WALKER, path, overwrite=True)
-    with pytest.raises(ValueError, match=r"'path suffix'.*'.png', '.gif', '.mp4', '.svg' and '.pdf', but got '.jpg'"):
+    with pytest.raises(ValueError, match=r"'path suffix'.*'.png', '.gif', '.mp4', '.svg' and "
+                                         r"'.pdf', but got '.jpg'"):
         render_walker(WALKER, tmp_path / "w.jpg")
     with pytest.raises(ValueError, match="'style'.*but got 'dots'"):
         render_walker(WALKER, tmp_path / "x.png", style="dots")

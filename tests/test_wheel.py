@@ -119,7 +119,8 @@ def test_a_plain_wheel_install_runs_a_study(python, wheel, tmp_path):
 
     work = tmp_path / "study"
     work.mkdir()
-    (work / "experiment.py").write_text("raise SystemExit('the lab\\'s experiment.py ran')\n")
+    for shadow in ("experiment", "analysis", "stimuli"):  # PsychoPy Builder's name, and a lab's
+        (work / f"{shadow}.py").write_text(f"raise SystemExit('the lab\\'s {shadow}.py ran')\n")
     env = {"PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}", "HOME": str(tmp_path / "home"),
            "XDG_DATA_HOME": str(tmp_path / "share"), "OPENBLAS_NUM_THREADS": "1",
            "MPLBACKEND": "Agg", "LANG": "C.UTF-8"}
