@@ -102,6 +102,21 @@ def default_times(vectors: Sequence[np.ndarray], fps: float, cycles: float = 2.0
     return np.arange(n) * (cycles / float(frequency)) / n
 
 
+TITLE_POINTS = 9.0
+CHAR_WIDTH = 0.6
+"""Titles are 9 points (at most); a character is about 0.6 of the font size wide."""
+
+
+def title_points(titles: Sequence[str], panel_px: int, dpi: float) -> float:
+    """The font size of the panels' titles: :data:`TITLE_POINTS`, or less (down to 6) so that the
+    longest line fits 95% of a panel's width."""
+    longest = max((len(line) for title in titles for line in title.splitlines()), default=0)
+    if not longest:
+        return TITLE_POINTS
+    fitting = 0.95 * panel_px / (longest * CHAR_WIDTH) * 72 / dpi
+    return float(min(TITLE_POINTS, max(6.0, fitting)))
+
+
 def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_px: int,
           style: str, inverted: bool, dot_px: float, foreground: str, background: str,
           dpi: float):
@@ -125,9 +140,10 @@ def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_p
     # One scale for all panels: the tallest figure fills 80% of a panel's height (70% below a
     # title, 62% below a title of two lines, which then keeps its distance from the head).
     extents = [_cycle_points(p) for p in panels]
-    lines = max(len(p.title.splitlines()) for p in panels)
-    titled = lines > 0
-    fill = 0.8 if not titled else 0.7 if lines == 1 else 0.62
+    title_lines = max(len(p.title.splitlines()) for p in panels)
+    titled = title_lines > 0
+    title_size = title_points([p.title for p in panels], panel_px, dpi)
+    fill = 0.8 if not titled else 0.7 if title_lines == 1 else 0.62
     half = 0.5 * max(max(np.ptp(e[..., 0]), np.ptp(e[..., 1])) for e in extents) / fill
 
     artists = []
@@ -141,7 +157,7 @@ def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_p
         axes.set_xlim(cx - half, cx + half)
         axes.set_ylim(cy - half, cy + half)
         if panel.title:
-            axes.set_title(panel.title, color=foreground, fontsize=9)
+            axes.set_title(panel.title, color=foreground, fontsize=title_size)
         points = _screen_points(panel, times, inverted)
         dots = lines = None
         if style == "sticks":
@@ -151,8 +167,10 @@ def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_p
         dots = axes.scatter(points[0, :, 0], points[0, :, 1], s=(72 / dpi * dot_px) ** 2,
                             c=foreground, linewidths=0)
         artists.append((points, dots, lines))
-    figure.subplots_adjust(left=0, right=1, bottom=0, top=0.93 if titled else 1, wspace=0,
-                           hspace=0.08 if titled else 0)
+    # Room above each panel for its title: its lines of 9-point text, and a small gap.
+    title_px = title_lines * title_size * 1.25 * dpi / 72 + 4 * dpi / 100 if titled else 0.0
+    figure.subplots_adjust(left=0, right=1, bottom=0, top=1 - title_px / (n_rows * panel_px),
+                           wspace=0, hspace=title_px / (panel_px - title_px))
     return figure, canvas, artists
 
 
@@ -306,13 +324,13 @@ def render_grid(vectors: Sequence[np.ndarray], path: Path | str, *,
 
     Typical use: the walkers at α = −3, 0, +3 SD along an axis, from 0°, 30° and 90°, labelled
     with the poles (``"−3 SD (more sad)"``). Each panel's title is its row label and viewpoint, on
-    one line where it fits the panel, else the viewpoint on a second line (for every panel alike).
+    one line where it fits the panel, else the viewpoint on a second line (for every panel alike),
+    in a smaller font if the label alone is too wide (:func:`title_points`).
     """
     if row_labels is not None and len(row_labels) != len(vectors):
         raise ValueError(f"{len(row_labels)} row labels for {len(vectors)} walkers.")
     labels = list(row_labels) if row_labels is not None else []
-    # Titles are 9 points; a character is about 0.6 of the font size wide.
-    pixels_per_char = 0.6 * 9 * options.get("dpi", 100.0) / 72
+    pixels_per_char = CHAR_WIDTH * TITLE_POINTS * options.get("dpi", 100.0) / 72
     longest = max((len(f"{label}, {a:g}°") for label in labels for a in azimuths_deg), default=0)
     joint = ", " if longest * pixels_per_char <= 0.95 * options.get("panel_px", 320) else "\n"
     panels = []
