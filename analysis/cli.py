@@ -190,8 +190,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         _print_predictions(analysis.predictions, [r.axis for r in analysis.axes],
                            n_components=analysis.space.n_components_,
                            flag_p=analysis.population.flag_p)
-    print(f"wrote {args.out}/ ({written_summary(args.out)}) in "
-          f"{time.perf_counter() - started:.1f} s")
+    copies = " and ".join(name.upper() for name in dict.fromkeys(args.figure_format or ()))
+    print(f"wrote {args.out}/ ({written_summary(args.out)}"
+          + (f"; each figure also as {copies}" if copies else "")
+          + f") in {time.perf_counter() - started:.1f} s")
     return 0
 
 

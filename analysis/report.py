@@ -390,7 +390,8 @@ def build_report(a: Analysis, figures: dict[str, Path], files: list[Path], *, co
         "<h2>Settings and software</h2>", _table(["setting", "value"], options),
         _table(["software", "version"], version_rows),
         "<p>Files written beside this report: "
-        + ", ".join(f"<code>{_e(f)}</code>" for f in files) + ".</p>"])
+        + ", ".join(f"<code>{_e(f)}</code>" for f in files) + "."
+        + _copies_text(figures) + "</p>"])
     by_title = {"Axes": axes_section(a, figures), "Reliability": _reliability_section(a, figures),
                 "Viewpoint effects": _viewpoint_section(a),
                 "Predicted walkers": (prediction_section(a, figures)
@@ -409,6 +410,18 @@ def build_report(a: Analysis, figures: dict[str, Path], files: list[Path], *, co
         *numbered(sections), "</body></html>",
     ]
     return "\n".join(p for p in parts if p)
+
+
+def _copies_text(figures: dict[str, Path]) -> str:
+    """The sentence that says in which other formats each figure was written too (``analysis run
+    --figure-format``), or ''."""
+    stills = [p for p in figures.values() if p.suffix == ".png"]
+    formats = [name for name in ("svg", "pdf")
+               if stills and all(p.with_suffix(f".{name}").is_file() for p in stills)]
+    if not formats:
+        return ""
+    return (" Each PNG figure is also written as " + " and as ".join(n.upper() for n in formats)
+            + ", with the same name, for print.")
 
 
 SECTIONS = ("Axes", "Reliability", "Viewpoint effects", "Predicted walkers",

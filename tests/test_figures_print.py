@@ -78,6 +78,14 @@ def test_pngs_are_200_dpi_with_svg_copies_listed_in_the_manifest(run_svg):
     assert iio.imread(out / "figures" / "axis_happy_loadings.png").shape[:2] == (600, 1120)
     files = json.loads((out / "analysis-run.json").read_text(encoding="utf-8"))["files"]
     assert {f"figures/{p.name}" for p in (out / "figures").iterdir()} <= set(files)
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert "Each PNG figure is also written as SVG, with the same name, for print." in report
+
+
+def test_the_summary_says_the_figures_were_written_as_svg_too(run_svg):
+    _, printed, _ = run_svg
+    assert re.search(r"^wrote .*\d+ figures in figures/ \(no animations\); each figure also as "
+                     r"SVG\) in \d+\.\d s$", printed, re.M), printed
 
 
 def test_an_svg_walker_grid_has_vector_dots(run_svg):
