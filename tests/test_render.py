@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
@@ -20,6 +22,9 @@ from stimuli.testing import example_coefficients
 from stimuli.vector import make_vector
 
 WALKER = make_vector(example_coefficients(), 0.95)
+HAS_FFMPEG = importlib.util.find_spec("imageio_ffmpeg") is not None
+needs_ffmpeg = pytest.mark.skipif(not HAS_FFMPEG, reason="MP4 needs the [mp4] extra "
+                                                         "(imageio-ffmpeg), not installed")
 
 
 def _blobs(image: np.ndarray) -> int:
@@ -70,6 +75,7 @@ def test_gif_is_a_seamless_two_cycle_loop(tmp_path):
     assert expected[-1] + step == pytest.approx(2 / 0.95)
 
 
+@needs_ffmpeg
 def test_mp4_is_readable(tmp_path):
     path = render_walker(WALKER, tmp_path / "w.mp4", times=np.arange(10) / 25, panel_px=160)
     frames = list(iio.imiter(path))
@@ -135,7 +141,8 @@ def test_render_refuses_what_cannot_be_drawn(tmp_path):
     with pytest.raises(ValueError, match=r"'fps' parameter. Allowed range is \[1, 50\], but "
                                          r"got 60"):
         render_walker(WALKER, tmp_path / "fast.gif", fps=60)
-    render_walker(WALKER, tmp_path / "fast.mp4", fps=60, times=np.arange(4) / 60, panel_px=64)
+    if HAS_FFMPEG:  # an MP4 may be faster than a GIF
+        render_walker(WALKER, tmp_path / "fast.mp4", fps=60, times=np.arange(4) / 60, panel_px=64)
     for times in (np.array([]), np.array([0.0, np.nan])):
         with pytest.raises(ValueError, match="'times' parameter must be one or more finite "
                                              "times"):
