@@ -524,7 +524,8 @@ def test_prediction_figure_labels_do_not_overlap(trained, tmp_path, monkeypatch)
     for label, box in zip(labels, boxes, strict=True):
         assert frame_box.x0 <= box.x0 and box.x1 <= frame_box.x1 and not box.overlaps(legend)
         x, y = axes.transData.transform(label.xy)
-        assert abs(box.y0 - y) < 120 and min(abs(box.x0 - x), abs(box.x1 - x)) < 15, label
+        pt = figure.dpi / 72  # pixels a point: near means within 8 points across, 110 up
+        assert abs(box.y0 - y) < 110 * pt and min(abs(box.x0 - x), abs(box.x1 - x)) < 8 * pt, label
         moved = label.xyann != (3, 2)
         assert (label.arrow_patch is not None) == moved, label.get_text()
     assert sum(label.arrow_patch is not None for label in labels) >= 10
