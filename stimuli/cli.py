@@ -25,7 +25,7 @@ from .cliutils import (
 )
 from .linear import fit_walkers, linear_table
 from .outputs import Manifest, check_output_file, check_output_folder, is_picture, write_folder
-from .render import FORMATS, check_mp4_writer, render_walker
+from .render import FORMATS, STILL_FORMATS, VECTOR_FORMATS, check_mp4_writer, render_walker
 from .space import EigenwalkerSpace, default_components
 from .synthesis import scramble
 from .vector import read_walker_vector, split_vector
@@ -158,13 +158,35 @@ def _render_vector(args: argparse.Namespace) -> tuple[np.ndarray, str]:
     return vector, document.get("label") or Path(args.vector).stem
 
 
+RENDER_FORMATS = (*FORMATS, *VECTOR_FORMATS)
+"""What ``render --out`` writes: stills (:data:`stimuli.render.STILL_FORMATS`) and animations."""
+
+
+def _is_render_output(path: Path, suffix: str) -> bool:
+    """Whether ``path`` holds a picture ``render --overwrite`` may replace: a PNG, GIF or MP4
+    (:func:`stimuli.outputs.is_picture`), a PDF, or an SVG document."""
+    if suffix.lower() not in VECTOR_FORMATS:
+        return is_picture(path, suffix)
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(1024)
+    except OSError:
+        return False
+    return head.startswith(b"%PDF-") if suffix.lower() == ".pdf" else b"<svg" in head
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    if out.suffix.lower() not in FORMATS:
+    suffix = out.suffix.lower()
+    if suffix not in RENDER_FORMATS:
         raise CommandError(f"--out {out}: the suffix chooses the format, one of "
-                           f"{', '.join(FORMATS)}; got {out.suffix or 'none'!r}.")
+                           f"{', '.join(RENDER_FORMATS)}; got {out.suffix or 'none'!r}.")
+    if suffix in STILL_FORMATS and args.duration is not None:
+        raise CommandError(f"--duration {args.duration:g} makes an animation, but --out {out} "
+                           f"is a still ({', '.join(STILL_FORMATS)}: one frame, chosen with "
+                           "--time); give --out a .gif or .mp4 name, or leave out --duration.")
     check_output_file(out, inputs=(args.walkers, args.space, args.vector, args.axes),
-                      overwrite=args.overwrite, recognise=lambda p: is_picture(p, out.suffix),
+                      overwrite=args.overwrite, recognise=lambda p: _is_render_output(p, suffix),
                       what="'python -m stimuli render'")
     if out.suffix.lower() == ".mp4":
         check_mp4_writer()  # before the walkers are read and linearised
@@ -175,7 +197,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     options = {"fps": args.fps, "panel_px": args.size, "style": args.style,
                "inverted": args.inverted, "dot_px": args.dot_size, "overwrite": args.overwrite,
                "progress": sys.stderr.isatty()}
-    if Path(args.out).suffix.lower() == ".png":
+    if suffix in STILL_FORMATS:
         if not math.isfinite(args.time):
             raise CommandError(f"--time must be a finite number of seconds, got {args.time:g}.")
         options["times"] = np.array([args.time])
@@ -461,10 +483,11 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
     fit.set_defaults(func=cmd_fit)
 
     render = commands.add_parser(
-        "render", help="draw a walker to PNG, GIF or MP4",
+        "render", help="draw a walker to PNG, SVG, PDF, GIF or MP4",
         description="Draw one walker as a point-light display or stick figure: a walker of a "
                     "set (linearised), the mean walker or an eigenwalker of a fitted space, or a "
-                    "walker-vector JSON file. The --out suffix chooses PNG, GIF or MP4.")
+                    "walker-vector JSON file. The --out suffix chooses a still (PNG, or SVG or "
+                    "PDF with vector dots, for papers) or an animation (GIF or MP4).")
     source = render.add_argument_group("what to draw (one of)")
     source.add_argument("--walkers", metavar="SET_DIR", help="a walker set")
     source.add_argument("--walker", metavar="ID", help="walker id in --walkers (default: first)")
@@ -482,7 +505,8 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
     source.add_argument("--direction", choices=("filter", "pattern"), default="filter",
                         help="with --axis: along its discriminant (filter, the seed's eq. 6; "
                              "default) or its pattern (what differs between walkers along it)")
-    render.add_argument("--out", required=True, metavar="FILE", help=".png, .gif or .mp4")
+    render.add_argument("--out", required=True, metavar="FILE",
+                        help="a still (.png, .svg, .pdf) or an animation (.gif, .mp4)")
     render.add_argument("--azimuth", type=float, default=0.0, metavar="DEG",
                         help="0 frontal (default), 90 profile from the walker's right")
     render.add_argument("--elevation", type=float, default=0.0, metavar="DEG",
@@ -493,9 +517,10 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
     render.add_argument("--scramble", type=seed, metavar="SEED",
                         help="spatially scrambled with this seed")
     render.add_argument("--time", type=float, default=0.0, metavar="S",
-                        help="PNG: time of the frame in s (default 0)")
+                        help="a still's time in s (default 0)")
     render.add_argument("--duration", type=float, metavar="S",
-                        help="animation length in s (default: two gait cycles, a seamless loop)")
+                        help="animation length in s (default: two gait cycles, a seamless "
+                             "loop); not for a still")
     render.add_argument("--fps", type=float, default=25.0,
                         help="animation frames per second (default 25; a GIF at most 50, and its "
                              "frames last whole centiseconds, alternating so that the timing is "

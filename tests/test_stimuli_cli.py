@@ -168,7 +168,7 @@ def test_fit_a_small_set_keeps_fewer_components(tmp_path, small_set_dir, caplog)
 def test_render_refuses_an_unknown_suffix_and_an_existing_file(tmp_path, small_set_dir, capsys):
     assert main(["render", "--walkers", str(small_set_dir), "--out", str(tmp_path / "a.jpg")]) == 1
     assert ("--out " + str(tmp_path / "a.jpg") + ": the suffix chooses the format, one of .png, "
-            ".gif, .mp4; got '.jpg'") in capsys.readouterr().err
+            ".gif, .mp4, .svg, .pdf; got '.jpg'") in capsys.readouterr().err
     (tmp_path / "b.gif").write_bytes(b"keep")
     assert main(["render", "--walkers", str(small_set_dir), "--out", str(tmp_path / "b.gif")]) == 1
     assert "exists; choose a new file name (or pass --overwrite)" in capsys.readouterr().err
@@ -253,3 +253,38 @@ def test_every_option_of_every_command_has_help():
             missing += [f"{parser.prog} {name} {'/'.join(action.option_strings) or action.dest}"
                         for action in command._actions if not action.help]
     assert missing == []
+
+
+def test_render_vector_stills(tmp_path, small_set_dir, capsys):
+    """--out .svg and .pdf draw a still with vector dots, at --time; --overwrite replaces what
+    render wrote and nothing else."""
+    for suffix, head in ((".svg", b"<?xml"), (".pdf", b"%PDF-")):
+        out = tmp_path / f"w{suffix}"
+        assert main(["render", "--walkers", str(small_set_dir), "--out", str(out), "--time",
+                     "0.3"]) == 0
+        assert f"wrote {out}: w001, azimuth 0°" in capsys.readouterr().out
+        assert out.read_bytes().startswith(head)
+        assert main(["render", "--walkers", str(small_set_dir), "--out", str(out)]) == 1
+        assert "exists; choose a new file name (or pass --overwrite)" in capsys.readouterr().err
+        assert main(["render", "--walkers", str(small_set_dir), "--out", str(out),
+                     "--overwrite"]) == 0
+        capsys.readouterr()
+        other = tmp_path / f"notes{suffix}"
+        other.write_text("my notes")
+        assert main(["render", "--walkers", str(small_set_dir), "--out", str(other),
+                     "--overwrite"]) == 1
+        assert other.read_text() == "my notes"
+        assert "Traceback" not in capsys.readouterr().err
+    assert b"<svg" in (tmp_path / "w.svg").read_bytes()[:1024]
+
+
+@pytest.mark.parametrize("suffix", [".svg", ".pdf", ".png"])
+def test_render_refuses_a_duration_for_a_still(tmp_path, small_set_dir, capsys, suffix):
+    out = tmp_path / f"w{suffix}"
+    assert main(["render", "--walkers", str(small_set_dir), "--out", str(out), "--duration",
+                 "2"]) == 1
+    err = capsys.readouterr().err
+    assert (f"--duration 2 makes an animation, but --out {out} is a still (.png, .svg, .pdf: one "
+            "frame, chosen with --time); give --out a .gif or .mp4 name, or leave out "
+            "--duration.") in err
+    assert list(tmp_path.iterdir()) == []
