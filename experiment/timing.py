@@ -77,7 +77,8 @@ def flips_wait(intervals: list[float], nominal_hz: float) -> bool:
     return median >= MIN_REAL_INTERVAL_S and (quartiles[2] - quartiles[0]) < 0.2 * median
 
 
-def choose_pacing(intervals: list[float], nominal_hz: float, mode: str = "auto") -> Pacing:
+def choose_pacing(intervals: list[float], nominal_hz: float, mode: str = "auto", *,
+                  virtual: bool = False) -> Pacing:
     """Frame period and pacing from measured flip intervals.
 
     Parameters
@@ -87,11 +88,18 @@ def choose_pacing(intervals: list[float], nominal_hz: float, mode: str = "auto")
     nominal_hz : float
         The refresh rate of the settings; the frame rate when pacing to the clock.
     mode : {'auto', 'clock', 'vsync'}
-        'auto' paces to the clock when the flips do not wait (:func:`flips_wait`).
+        'auto' paces to the clock when the flips do not wait (:func:`flips_wait`), or when the
+        display is ``virtual``.
+    virtual : bool
+        The OpenGL renderer is a software or virtual one (:func:`is_virtual_display`), whose flips
+        never wait for a vertical blank. 'auto' then paces to the clock whatever the measurement
+        says: on a busy machine a virtual display's flips can take 8 ms or more (Xvfb with a
+        dozen processes on two cores), which the measurement alone would take for a 120 Hz
+        display that waits, and the frames would then not be paced at all.
     """
     nominal = 1.0 / nominal_hz
     measured = statistics.median(intervals)
-    if mode == "clock" or (mode == "auto" and not flips_wait(intervals, nominal_hz)):
+    if mode == "clock" or (mode == "auto" and (virtual or not flips_wait(intervals, nominal_hz))):
         return Pacing(nominal, True, measured)
     if abs(measured - nominal) > RATE_MISMATCH_WARNING * nominal:
         logger.warning("The display refreshes at %.2f Hz, but the settings say %.2f Hz "

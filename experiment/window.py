@@ -222,8 +222,9 @@ class WindowDisplay:
         self.clock = psychopy_logging.defaultClock.getTime
         self.input = InputEvents(self.win, self.clock)
         intervals = measure_flip_intervals(self.win.flip)
-        self.pacing = choose_pacing(intervals, settings.monitor.refresh_hz, settings.timing.pacing)
         self.renderer = str(gl_info.get_renderer())
+        self.pacing = choose_pacing(intervals, settings.monitor.refresh_hz, settings.timing.pacing,
+                                    virtual=is_virtual_display(self.renderer))
         logger.info("Display: %s; OpenGL renderer %s", self.pacing.describe(), self.renderer)
         self.pacing_warning = clock_pacing_warning(self.pacing, settings.timing.pacing,
                                                    self.renderer)

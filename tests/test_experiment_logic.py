@@ -135,6 +135,17 @@ def test_choose_pacing():
     assert not choose_pacing(virtual, 60.0, "vsync").pace_to_clock
 
 
+def test_a_virtual_display_is_paced_to_the_clock_however_slow_its_flips():
+    """Xvfb's flips on a busy machine: regular 9 ms flips, which the measurement alone takes for
+    a display that waits (and the frames would not be paced at all). Measured with 7 busy
+    processes on 2 cores: medians of 2.5 to 8.1 ms."""
+    busy = [0.009] * 60
+    assert flips_wait(busy, 60.0) and not choose_pacing(busy, 60.0).pace_to_clock
+    pacing = choose_pacing(busy, 60.0, virtual=True)
+    assert pacing.pace_to_clock and pacing.period_s == pytest.approx(1 / 60)
+    assert not choose_pacing(busy, 60.0, "vsync", virtual=True).pace_to_clock  # forced stays
+
+
 def test_fast_real_and_busy_virtual_displays():
     rng = np.random.default_rng(1)
     assert flips_wait([1 / 144 + 1e-5 * rng.standard_normal() for _ in range(60)], 60.0)

@@ -161,7 +161,10 @@ def test_simulated_observer_answers_through_the_window_events(study, tmp_path):
     from experiment.headless import HeadlessDisplay
 
     settings = _settings(study[0], stimulus_s=1.5, extra="change_probability = 1.0\n")
-    results, display = _run(study, settings, simulate=True)
+    longest = []
+    results, display = _run(study, settings, simulate=True,
+                            on_trial=lambda plan, trial, outcome: longest.append(
+                                outcome.longest_frame_s))
     assert display.pacing.pace_to_clock  # Xvfb: flips do not wait, so the loop paces itself
     rows = read_rows(results[0].csv_path)
 
@@ -172,14 +175,23 @@ def test_simulated_observer_answers_through_the_window_events(study, tmp_path):
     assert [r["rating"] for r in rows] == [r["rating"] for r in expected]
     assert [r["n_clicks"] for r in rows] == [r["n_clicks"] for r in expected] == ["2"] * 3
     frame = 1 / 60
-    for got, planned in zip(rows, expected):
+    assert len(longest) == len(rows) == 3
+    for got, planned, longest_s in zip(rows, expected, longest):
         # The click is posted when due and delivered at the next flip (later if the machine is
         # busy), never earlier.
         assert float(planned["rt_s"]) <= float(got["rt_s"]) < float(planned["rt_s"]) + 0.5
         n_frames, n_dropped = int(got["n_frames"]), int(got["n_dropped"])
         assert n_frames <= 90 <= n_frames + n_dropped
+        # As long as planned, within what the pacing allows and records. Shorter by at most a
+        # frame, or by the flip latency the schedule allows for (frames are scheduled from when
+        # frame 0 appeared less a flip's usual latency; a busy machine's flips take up to 20 ms
+        # and a quick offset flip then ends the display early: 1.480 s seen at load 12). Longer
+        # only by the dropped frames, or by a late flip after the last frame, at most the longest
+        # frame (1.587 s seen at load 4 with 2 dropped frames, beyond 1.5 s + 3 frames).
         duration = float(got["stim_duration_s"])
-        assert 1.5 - frame <= duration <= 1.5 + (n_dropped + 1) * frame
+        latency = display.pacing.measured_interval_s
+        assert 1.5 - max(frame, latency) <= duration
+        assert duration <= 1.5 + n_dropped * frame + max(frame, longest_s)
         assert got["simulated"] == "true"
     sidecar = json.loads(results[0].csv_path.with_suffix(".json").read_text())
     assert sidecar["sittings"][0]["display"]["pace_to_clock"] is True
@@ -275,8 +287,11 @@ def test_a_click_planned_in_the_last_frame_counts_as_without_a_window(study):
         for _ in range(3):
             outcome = display.run_trial(plan, plan.trials[0], clicks)
             assert (outcome.rating, outcome.n_clicks) == (5, 2)
-            # Delivered by the flip that ends the display, stamped then (at most a frame off).
-            assert clicks[1].time_s - period <= outcome.rt_s <= outcome.stim_duration_s + period
+            # Delivered by the flip that ends the display, stamped then: at most a frame early,
+            # or by the flip latency that the schedule allows for on a busy machine (see
+            # test_simulated_observer_answers_through_the_window_events), and never after it.
+            early = max(period, display.pacing.measured_interval_s)
+            assert clicks[1].time_s - early <= outcome.rt_s <= outcome.stim_duration_s
     finally:
         display.close()
 
