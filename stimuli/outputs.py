@@ -473,12 +473,23 @@ def _replace(partial: Path, out: Path, token: str, manifest: Manifest | None, wh
         raise FileExistsError(f"{shown} is not empty; {what} is written into a new or empty folder "
                               "so that no data file is ever overwritten.")
     old = out.parent / f".{out.name}.old-{token}"
-    os.replace(out, old)
+    changed = (f"{shown} changed while {what} was written (another run wrote there at the same "
+               "time); nothing of this run was written there")
+    try:
+        os.replace(out, old)
+    except OSError as err:  # another run moved it aside first
+        raise FileExistsError(f"{changed} ({err.strerror}). Run again.") from None
     try:
         listed = check_previous_output(old, manifest, shown)
         os.replace(partial, out)
-    except BaseException:
-        os.replace(old, out)
+    except BaseException as err:
+        try:
+            os.replace(old, out)
+        except OSError:  # another run put its output in place meanwhile: keep this one's old
+            raise FileExistsError(f"{changed}, and the output it was to replace is kept in "
+                                  f"{old}; look through it and delete it.") from None
+        if isinstance(err, OSError) and not isinstance(err, FileExistsError):
+            raise FileExistsError(f"{changed} ({err.strerror}). Run again.") from None
         raise
     _remove_listed(old, listed)
 

@@ -269,6 +269,35 @@ def test_a_write_killed_while_replacing_gets_the_earlier_output_back(tmp_path, c
     assert "put back the earlier output" in caplog.text
 
 
+def test_two_overwriting_runs_at_once_end_with_one_output_and_a_clear_message(tmp_path,
+                                                                           monkeypatch):
+    """Two ``--overwrite`` runs into one folder: the second puts its output in place while the
+    first, having moved the earlier output aside, is still checking it. The first is refused with
+    a message that names the folder and keeps the earlier output (it was 'error: …: Directory not
+    empty', naming a hidden folder)."""
+    import stimuli.outputs as outputs
+
+    out = tmp_path / "out"
+    write_folder(out, _fill, manifest=MANIFEST)
+    check = outputs.check_previous_output
+
+    def meanwhile_the_other_run_finishes(folder, manifest, shown):
+        listed = check(folder, manifest, shown)
+        out.mkdir()
+        _fill(out, "other run")
+        return listed
+    monkeypatch.setattr(outputs, "check_previous_output", meanwhile_the_other_run_finishes)
+    with pytest.raises(FileExistsError) as refused:
+        write_folder(out, lambda f: _fill(f, "this run"), manifest=MANIFEST, overwrite=True)
+    old = next(p for p in leftovers(out) if ".old-" in p.name)
+    assert str(refused.value) == (
+        f"{out} changed while the output was written (another run wrote there at the same time); "
+        f"nothing of this run was written there, and the output it was to replace is kept in "
+        f"{old}; look through it and delete it.")
+    assert (out / "a.txt").read_text() == "other run" and (old / "a.txt").read_text() == "one"
+    assert not any(".partial-" in p.name for p in leftovers(out))
+
+
 def test_leftovers_of_unknown_origin_are_named_not_removed(tmp_path, caplog):
     out = tmp_path / "out"
     legacy = tmp_path / ".out.partial-k2j3h4"  # an older version's name: no lock beside it
