@@ -25,7 +25,7 @@ from .cliutils import (
 )
 from .linear import fit_walkers, linear_table
 from .outputs import Manifest, check_output_file, check_output_folder, is_picture, write_folder
-from .render import FORMATS, check_mp4_writer, render_walker
+from .render import FORMATS, check_frame_memory, check_mp4_writer, render_walker
 from .space import EigenwalkerSpace, default_components
 from .synthesis import scramble
 from .vector import read_walker_vector, split_vector
@@ -184,6 +184,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             raise CommandError(f"--duration must be a positive number of seconds, got "
                                f"{args.duration:g}.")
         n_frames = max(1, int(round(args.duration * args.fps))) if math.isfinite(args.fps) else 0
+        check_frame_memory(n_frames, 1, 1, args.size)  # before the times are made
         options["times"] = np.arange(n_frames) / args.fps
     path = render_walker(vector, out, azimuth_deg=args.azimuth, elevation_deg=args.elevation,
                          **options)
@@ -494,8 +495,9 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
                         help="spatially scrambled with this seed")
     render.add_argument("--time", type=float, default=0.0, metavar="S",
                         help="PNG: time of the frame in s (default 0)")
-    render.add_argument("--duration", type=float, metavar="S",
-                        help="animation length in s (default: two gait cycles, a seamless loop)")
+    parameter(render.add_argument("--duration", type=float, metavar="S",
+                                  help="animation length in s (default: two gait cycles, a "
+                                       "seamless loop)"), "times")
     render.add_argument("--fps", type=float, default=25.0,
                         help="animation frames per second (default 25; a GIF at most 50, and its "
                              "frames last whole centiseconds, alternating so that the timing is "

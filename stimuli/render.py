@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .checks import check_number, check_option
+from .checks import ParameterError, check_number, check_option
 from .files import write_new
 from .synthesis import invert, posture, project, segments
 from .vector import check_vector, split_vector
@@ -68,6 +68,28 @@ def _cycle_points(panel: Panel, n: int = 48) -> np.ndarray:
     _, frequency = split_vector(panel.vector)
     times = np.arange(n) / (n * float(frequency))
     return project(posture(panel.vector, times), panel.azimuth_deg, panel.elevation_deg)
+
+
+MAX_FRAMES_BYTES = 2e9
+"""The most memory the frames of one picture may take (RGB bytes): 2 GB, e.g. 4,000 frames of
+400 × 400 pixels, or 80 s at 50 frames per second."""
+
+def check_frame_memory(n_frames: int, n_panels: int, n_columns: int, panel_px: int) -> None:
+    """Refuse a picture whose frames would take more than :data:`MAX_FRAMES_BYTES`.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``times``, with the number of frames, their size and the memory they would take.
+    """
+    width = n_columns * int(panel_px)
+    height = math.ceil(n_panels / n_columns) * int(panel_px)
+    size = n_frames * width * height * 3
+    if size > MAX_FRAMES_BYTES:
+        raise ParameterError("times", f"{{The}} would make {n_frames:,} frames of {width}×{height} "
+                             f"pixels, {size / 1e9:,.1f} GB; the frames of a picture are made in "
+                             f"memory, at most {MAX_FRAMES_BYTES / 1e9:g} GB: make it shorter, or "
+                             "lower the frame rate or the picture size.")
 
 
 GIF_MAX_FPS = 50.0
@@ -236,6 +258,7 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
     if times.ndim != 1 or times.shape[0] == 0 or not np.isfinite(times).all():
         raise ValueError(f"The 'times' parameter must be one or more finite times in seconds, but "
                          f"got {times.tolist()!r}.")
+    check_frame_memory(times.shape[0], len(panels), n_columns, panel_px)
 
     frames = _frames(panels, times, n_columns=n_columns, panel_px=int(panel_px), style=style,
                      inverted=inverted, dot_px=dot_px, foreground=foreground,

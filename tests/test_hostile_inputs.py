@@ -307,6 +307,9 @@ CASES = [
     # --- render
     Case("render-duration-negative", [*RENDER, "--out", "w.gif", "--duration", "-1"],
          ["--duration must be a positive number of seconds, got -1"]),
+    Case("render-duration-huge", [*RENDER, "--out", "w.gif", "--duration", "1e9"],
+         ["--duration would make 25,000,000,000 frames of 400×400 pixels, 12,000,000.0 GB; the "
+          "frames of a picture are made in memory, at most 2 GB"]),  # was a MemoryError
     Case("render-time-nan", [*RENDER, "--out", "w.png", "--time", "nan"],
          ["--time must be a finite number"]),
     Case("render-fps-zero", [*RENDER, "--out", "w.gif", "--fps", "0"], ["--fps"]),

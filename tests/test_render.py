@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from stimuli.checks import ParameterError
 from stimuli.render import (
     Panel,
     default_times,
@@ -101,6 +102,11 @@ def test_refusals(tmp_path):
         render_panels([Panel(np.zeros(3))], tmp_path / "z.png")
     with pytest.raises(ValueError, match="2 row labels for 1 walkers"):
         render_grid([WALKER], tmp_path / "z.png", row_labels=["a", "b"])
+    # Frames that would not fit in memory are refused before any is made (a MemoryError before).
+    with pytest.raises(ParameterError, match=r"^The 'times' parameter would make 2,000 frames of "
+                                             r"1200×400 pixels, 2.9 GB; .* at most 2 GB"):
+        render_panels([Panel(WALKER)] * 3, tmp_path / "z.gif", times=np.zeros(2000), panel_px=400)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.png"]
 
 
 @pytest.mark.parametrize("fps", [15, 25, 30, 50, 7.3])
