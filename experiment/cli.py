@@ -19,7 +19,7 @@ from .formats.labels import check_bids_label, parse_scales
 from .formats.schedule import ScheduleError, read_schedule, write_schedule
 from .observer import TraitError
 from .runner import RunError, observer_rows, run_observer
-from .schedule import balance_notes, balance_table, make_schedule
+from .schedule import MAX_OBSERVERS, balance_notes, balance_table, make_schedule
 from .settings import SettingsError, load_settings
 
 NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a python -m experiment "
@@ -222,7 +222,8 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "in a counterbalanced order (Latin squares of all orders), optionally "
                     "alternate the label sides, and give every session its own seed. Writes one "
                     "row per observer and session.")
-    schedule.add_argument("--observers", type=whole_number(1), required=True, metavar="N",
+    schedule.add_argument("--observers", type=whole_number(1, MAX_OBSERVERS), required=True,
+                          metavar="N",
                           help="number of observers (ids 01, 02, …)")
     schedule.add_argument("--scales", required=True, metavar="LIST",
                           help="comma-separated scales, e.g. 'happy:sad,nervous:relaxed'")

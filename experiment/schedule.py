@@ -29,10 +29,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from stimuli.checks import check_number
+
 from .formats.labels import Scale, check_bids_label
 from .formats.schedule import MAX_SEED, ScheduleRow
 
 logger = logging.getLogger(__name__)
+
+
+MAX_OBSERVERS = 100_000
+"""The most observers a schedule is made for (a hundred thousand take a few seconds)."""
 
 
 def observer_ids(n: int) -> list[str]:
@@ -64,7 +70,7 @@ def make_schedule(n_observers: int, scales: Sequence[Scale], viewpoints: Sequenc
     Parameters
     ----------
     n_observers : int
-        Number of observers, at least 1.
+        Number of observers, 1 … :data:`MAX_OBSERVERS`.
     scales : sequence of Scale
         The scales observers are split between.
     viewpoints : sequence of int
@@ -80,9 +86,8 @@ def make_schedule(n_observers: int, scales: Sequence[Scale], viewpoints: Sequenc
     -------
     list of ScheduleRow, ordered by observer, then session.
     """
-    if isinstance(n_observers, bool) or not isinstance(n_observers, int) or n_observers < 1:
-        raise ValueError(f"The number of observers must be a whole number of at least 1, but got "
-                         f"{n_observers!r}.")
+    n_observers = int(check_number("n_observers", n_observers, low=1, high=MAX_OBSERVERS,
+                                   integer=True))
     if not scales:
         raise ValueError("Give at least one scale.")
     if len(set(scales)) != len(scales):

@@ -173,9 +173,11 @@ def test_scale_parts():
     assert scale.labels(False) == ("relaxed", "nervous")
 
 
-@pytest.mark.parametrize("n", [0, -3])
-def test_make_schedule_refuses_fewer_than_one_observer(n):
-    with pytest.raises(ValueError, match="at least 1"):
+@pytest.mark.parametrize("n", [0, -3, 100_001, 10**8, 2.5])
+def test_make_schedule_refuses_observer_counts_outside_1_to_100000(n):
+    """Too many observers is refused at once (10⁸ ran for minutes, writing nothing)."""
+    kind = "must be a whole number" if n == 2.5 else r"Allowed range is \[1, 100000\]"
+    with pytest.raises(ValueError, match=rf"'n_observers' parameter.*{kind}.*{n}"):
         make_schedule(n, SCALES)
 
 
@@ -237,8 +239,9 @@ def test_schedule_command_uses_viewpoints_of_settings(tmp_path):
 
 
 @pytest.mark.parametrize("value, message", [
-    ("0", "argument --observers: expected a whole number ≥ 1, got 0"),
-    ("-2", "argument --observers: expected a whole number ≥ 1, got -2"),
+    ("0", "argument --observers: expected a whole number from 1 to 100000, got 0"),
+    ("-2", "argument --observers: expected a whole number from 1 to 100000, got -2"),
+    ("100000000", "argument --observers: expected a whole number from 1 to 100000, got 100000000"),
     ("two", "argument --observers: expected a whole number, got 'two'"),
 ])
 def test_schedule_command_refuses_bad_observer_counts(tmp_path, capsys, value, message):

@@ -394,6 +394,9 @@ CASES = [
     # --- experiment schedule
     Case("schedule-no-observers", [*SCHEDULE[:3], "0", *SCHEDULE[4:], "--out", "s.csv"],
          ["argument --observers"]),
+    Case("schedule-too-many-observers", [*SCHEDULE[:3], "100000000", *SCHEDULE[4:], "--out",
+                                          "s.csv"],  # ran for minutes, writing nothing
+         ["argument --observers: expected a whole number from 1 to 100000, got 100000000"]),
     Case("schedule-one-pole", [*SCHEDULE[:5], "happy", "--out", "s.csv"], ["happy"]),
     Case("schedule-same-poles", [*SCHEDULE[:5], "happy:happy", "--out", "s.csv"], ["happy"]),
     Case("schedule-exists", [*SCHEDULE, "--out", "schedule.csv"],
