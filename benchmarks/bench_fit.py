@@ -8,6 +8,11 @@
    ``scipy.optimize.curve_fit`` one coordinate at a time (six parameters per coordinate, ω
    included, started from the true frequency). Printed as ratios of medians from this run.
 
+Times are given twice: wall time, and the CPU time of the process (``time.process_time``). With one
+BLAS thread the fit runs on one core, so its CPU time is the time it takes on one core of its own;
+on a machine shared with other work, wall time also counts the time the process waited for a core.
+The load average is printed with the figures.
+
 Run: ``.venv/bin/python benchmarks/bench_fit.py [--sizes 80 800 8000] [--threads 1] [--repeats 3]``
 """
 
@@ -20,7 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import add_options, blas_configuration, blas_threads, interleaved
+from common import add_options, blas_configuration, blas_threads, interleaved, machine_load
 from scipy.optimize import curve_fit
 
 from stimuli.linear import fit_walkers
@@ -42,17 +47,19 @@ def walkers(n: int, seed: int = 0):
                                         rng=rng, walker_id=f"w{i}")
 
 
-def time_fits(n: int) -> float:
-    """Seconds spent in fit_walkers over n walkers, fitted BATCH at a time as they are made."""
-    total, batch = 0.0, []
+def time_fits(n: int) -> tuple[float, float]:
+    """Wall and CPU seconds spent in fit_walkers over n walkers, fitted BATCH at a time as they are
+    made."""
+    wall, cpu, batch = 0.0, 0.0, []
     for _, walker in walkers(n):
         batch.append(walker)
         if len(batch) == BATCH or walker.walker_id == f"w{n - 1}":
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             fit_walkers(batch, chunk_size=BATCH)
-            total += time.perf_counter() - start
+            wall += time.perf_counter() - start
+            cpu += time.process_time() - start_cpu
             batch = []
-    return total
+    return wall, cpu
 
 
 def _model(t, a0, a1, a2, a3, a4, omega):
@@ -83,34 +90,39 @@ def main() -> None:
 
     with blas_threads(args.threads):
         print(blas_configuration())
+        print(machine_load())
         print(f"\nfit_walkers ({args.repeats} runs for N < 8000, median)")
-        print(f"{'N':>6}  {'total s':>9}  {'ms/walker':>9}  {'walkers/s':>9}  "
-              f"{'x time of previous N':>22}")
+        print(f"{'N':>6}  {'wall s':>8}  {'walkers/s':>9}  {'CPU s':>8}  {'CPU ms/walker':>13}  "
+              f"{'walkers/s on one core':>21}  {'x CPU time of previous N':>26}")
         previous = None
         for n in args.sizes:
             runs = args.repeats if n < 8000 else 1
-            seconds = float(np.median([time_fits(n) for _ in range(runs)]))
-            growth = (f"{seconds / previous[1]:.1f} for {n / previous[0]:.0f}x N"
-                      if previous else "")
-            print(f"{n:6d}  {seconds:9.3f}  {1000 * seconds / n:9.3f}  {n / seconds:9.0f}  "
-                  f"{growth:>22}", flush=True)
-            previous = (n, seconds)
+            timings = [time_fits(n) for _ in range(runs)]
+            wall = float(np.median([w for w, _ in timings]))
+            cpu = float(np.median([c for _, c in timings]))
+            growth = f"{cpu / previous[1]:.1f} for {n / previous[0]:.0f}x N" if previous else ""
+            print(f"{n:6d}  {wall:8.3f}  {n / wall:9.0f}  {cpu:8.3f}  {1000 * cpu / n:13.3f}  "
+                  f"{n / cpu:21.0f}  {growth:>26}", flush=True)
+            previous = (n, cpu)
 
         m = args.compare_walkers
         items = list(walkers(m, seed=1))
         batch = [w for _, w in items]
         fit_walkers(batch)  # warm
-        medians = interleaved({"fit_walkers": lambda: fit_walkers(batch),
-                               "first version": lambda: first_version(items),
-                               "curve_fit": lambda: curve_fit_all(items)}, args.repeats)
-        ours = medians["fit_walkers"] / m
-        print(f"\nthe same {m} walkers, median of {args.repeats} interleaved runs:")
-        for name, seconds in medians.items():
-            print(f"  {name:<14} {1000 * seconds / m:8.3f} ms/walker   {seconds / m / ours:6.1f}x "
-                  "the time of fit_walkers")
+        tasks = {"fit_walkers": lambda: fit_walkers(batch),
+                 "first version": lambda: first_version(items),
+                 "curve_fit": lambda: curve_fit_all(items)}
+        for label, clock in (("CPU", time.process_time), ("wall", time.perf_counter)):
+            medians = interleaved(tasks, args.repeats, clock=clock)
+            ours = medians["fit_walkers"] / m
+            print(f"\nthe same {m} walkers, {label} time, median of {args.repeats} interleaved "
+                  "runs:")
+            for name, seconds in medians.items():
+                print(f"  {name:<14} {1000 * seconds / m:8.3f} ms/walker   "
+                      f"{seconds / m / ours:6.1f}x the time of fit_walkers")
         print("(curve_fit estimates one ω per coordinate, 45 per walker; the others one per "
               "walker)")
-
+        print(machine_load())
 
 if __name__ == "__main__":
     main()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -44,12 +45,23 @@ def blas_configuration() -> str:
     return "BLAS configuration (threadpoolctl):\n" + "\n".join(lines)
 
 
-def interleaved(tasks: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median wall time (s) of each task, the tasks run in turn ``repeats`` times."""
+def machine_load() -> str:
+    """The load average, which the figures of a shared machine depend on."""
+    return (f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())} on "
+            f"{os.cpu_count()} cores")
+
+
+def interleaved(tasks: dict[str, Callable[[], object]], repeats: int,
+                clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
+    """Median time (s) of each task, the tasks run in turn ``repeats`` times.
+
+    ``clock`` is wall time by default; ``time.process_time`` gives the CPU time of this process,
+    which with one BLAS thread is the time on one core, whatever else the machine runs.
+    """
     times: dict[str, list[float]] = {name: [] for name in tasks}
     for _ in range(repeats):
         for name, task in tasks.items():
-            start = time.perf_counter()
+            start = clock()
             task()
-            times[name].append(time.perf_counter() - start)
+            times[name].append(clock() - start)
     return {name: statistics.median(values) for name, values in times.items()}

@@ -122,8 +122,10 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
     too, while each recording is at hand.
     """
     size, n, m = len(times), max(t.shape[0] for t in times), values[0].shape[1]
+    # (np.empty, the padding zeroed below: a batch of long recordings is tens of MB, and zeroing
+    # it all first costs as much as the copy)
     out = Recordings(np.zeros((size, n)), np.zeros(size), np.zeros((size, n)),
-                     np.zeros((size, n, m)), np.zeros((size, m)),
+                     np.empty((size, n, m)), np.zeros((size, m)),
                      np.array([t.shape[0] for t in times]), np.zeros(size), np.zeros(size),
                      np.zeros(size))
     out.mask[:] = np.arange(n)[None, :] < out.n_frames[:, None]
@@ -132,6 +134,7 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
         k = t.shape[0]
         out.mean_time[i] = t.mean()
         np.subtract(t, out.mean_time[i], out=out.centred_time[i, :k])
+        out.values[i, k:] = 0.0
         y = out.values[i, :k]
         y[:] = v  # (a C-ordered copy first: the sums below then do not depend on v's layout)
         out.means[i] = np.ones(k) @ y / k
@@ -156,10 +159,11 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
     if spectrum_top_hz is not None:
         out.q = np.array([q for q, _ in blocks])
         longest = max(b.shape[1] for _, b in blocks)
-        out.spectrum_input = np.zeros((size, m, 1 << int(math.ceil(math.log2(
+        out.spectrum_input = np.empty((size, m, 1 << int(math.ceil(math.log2(
             SPECTRUM_PADDING * longest)))))
         for i, (_, b) in enumerate(blocks):
             out.spectrum_input[i, :, : b.shape[1]] = b
+            out.spectrum_input[i, :, b.shape[1]:] = 0.0
     return out
 
 
@@ -217,12 +221,25 @@ class _Sums:
                 self.b + d * self.b1 + 0.5 * d * d * self.b2)
 
 
+_DERIVATIVE_ORDER = np.array([1, 0, 3, 2])
+"""X′'s columns 1–4 are t·[cos ωt, −sin ωt, 2 cos 2ωt, −2 sin 2ωt]: the rows t·[s1, c1, s2, c2]
+that :func:`_sums` computes, in this order, times :data:`_DERIVATIVE_SCALE`."""
+_DERIVATIVE_SCALE = np.array([1.0, -1.0, 2.0, -2.0])
+_SECOND_SCALE = np.array([-1.0, -1.0, -4.0, -4.0])
+"""X″'s columns 1–4 are t²·[s1, c1, s2, c2] times these."""
+
+
 def _sums(time: np.ndarray, mask: np.ndarray, values: np.ndarray, omega: np.ndarray) -> _Sums:
     """The sums of N recordings at C frequencies each: time, mask (N, n), values (N, n, m),
-    omega (N, C); the result has N·C rows, recording by recording."""
+    omega (N, C); the result has N·C rows, recording by recording.
+
+    The 13 rows multiplied into the sums are [1, s1, c1, s2, c2], t·[s1, c1, s2, c2] and
+    t²·[s1, c1, s2, c2] (s1 = sin ωt, …); the signs and factors of 2 and 4 that make X′ and X″ of
+    them are applied to the small products instead, which is exact (powers of two).
+    """
     size, n_candidates = omega.shape
     t = np.repeat(time, n_candidates, axis=0)
-    rows = np.empty((t.shape[0], 13, t.shape[1]))  # X (5), X′ (4: its first column is 0), X″ (4)
+    rows = np.empty((t.shape[0], 13, t.shape[1]))
     rows[:, 0] = np.repeat(mask, n_candidates, axis=0)
     s1, c1, s2, c2 = (rows[:, k] for k in range(1, 5))
     phase = omega.reshape(-1, 1) * t
@@ -232,24 +249,24 @@ def _sums(time: np.ndarray, mask: np.ndarray, values: np.ndarray, omega: np.ndar
     c1 *= rows[:, 0]
     np.multiply(2 * s1, c1, out=s2)
     np.subtract(c1 * c1, s1 * s1, out=c2)
-    rows[:, 5], rows[:, 6], rows[:, 7], rows[:, 8] = c1, -s1, 2 * c2, -2 * s2
-    rows[:, 5:9] *= t[:, None, :]
-    rows[:, 9], rows[:, 10], rows[:, 11], rows[:, 12] = -s1, -c1, -4 * s2, -4 * c2
-    rows[:, 9:13] *= (t * t)[:, None, :]
-    with_x = rows[:, :5] @ rows.transpose(0, 2, 1)  # XᵀX, XᵀX′, XᵀX″: (P, 5, 13)
-    first = rows[:, 5:9] @ rows[:, 5:9].transpose(0, 2, 1)  # X′ᵀX′ without its zero row
+    np.multiply(rows[:, 1:5], t[:, None, :], out=rows[:, 5:9])
+    np.multiply(rows[:, 1:5], (t * t)[:, None, :], out=rows[:, 9:13])
+    order, scale, second = _DERIVATIVE_ORDER, _DERIVATIVE_SCALE, _SECOND_SCALE
+    with_x = rows[:, :5] @ rows.transpose(0, 2, 1)  # (P, 5, 13)
+    first = rows[:, 5:9] @ rows[:, 5:9].transpose(0, 2, 1)  # (P, 4, 4), unscaled
     projected = (rows.reshape(size, n_candidates * 13, -1) @ values).reshape(
         size * n_candidates, 13, -1)
     a = with_x[:, :, :5]
     a1 = np.zeros_like(a)
-    a1[:, :, 1:] = with_x[:, :, 5:9]
+    a1[:, :, 1:] = with_x[:, :, 5:9][:, :, order] * scale
     a1 += a1.transpose(0, 2, 1)
     a2 = np.zeros_like(a)
-    a2[:, :, 1:] = with_x[:, :, 9:13]
+    a2[:, :, 1:] = with_x[:, :, 9:13] * second
     a2 += a2.transpose(0, 2, 1)
-    a2[:, 1:, 1:] += 2 * first
+    a2[:, 1:, 1:] += 2 * (first[:, order][:, :, order] * np.outer(scale, scale))
     b1, b2 = np.zeros_like(projected[:, :5]), np.zeros_like(projected[:, :5])
-    b1[:, 1:], b2[:, 1:] = projected[:, 5:9], projected[:, 9:13]
+    b1[:, 1:] = projected[:, 5:9][:, order] * scale[:, None]
+    b2[:, 1:] = projected[:, 9:13] * second[:, None]
     return _Sums(a, a1, a2, projected[:, :5], b1, b2)
 
 

@@ -256,9 +256,13 @@ class _Notes:
             return f"{len(items)} of {n_walkers} walkers ({self._names(items)})"
 
         if self.few:
-            values = [v for _, v in self.few]
+            from .importers.errors import floor_text
+
+            # rounded down, as the import's refusals are: a walk under the threshold is never
+            # shown as holding it (1.949 as '1.95', 1.999 as '2.00')
+            low, high = (floor_text(f([v for _, v in self.few])) for f in (min, max))
             logger.warning("%s: only %s gait cycles; the fit is less reliable with fewer than 2.",
-                           lead(self.few), _span(values, "{:.2f}"))
+                           lead(self.few), low if low == high else f"{low}–{high}")
         if self.reference:
             values = [v for _, v in self.reference]
             logger.warning("%s: the ankles' fore-aft fundamental is only %s mm; the phase "
@@ -329,8 +333,10 @@ def _fit_group(walkers: list[Walker], frequency: np.ndarray, band_hz: tuple[floa
     for i, w in enumerate(walkers):
         cycles, rate = duration[i] * hz[i], 1.0 / rec.step[i]
         if cycles < MIN_CYCLES:
+            from .importers.errors import floor_text
+
             problems[i] = LinearisationError(w.walker_id, (
-                f"the recording of {duration[i]:.2f} s holds {cycles:.2f} gait cycles at "
+                f"the recording of {duration[i]:.2f} s holds {floor_text(cycles)} gait cycles at "
                 f"{hz[i]:.3f} Hz; at least {MIN_CYCLES:g} is needed."))
         elif rate / hz[i] < MIN_SAMPLES_PER_CYCLE:
             problems[i] = LinearisationError(w.walker_id, (
@@ -390,13 +396,21 @@ def _fit_chunk(walkers: list[Walker], frequency: list[float | None], band_hz: tu
                                         cycles)]
 
 
+_BLAS: list = []
+"""threadpoolctl's controller of the loaded BLAS libraries, made at the first fit (finding the
+libraries takes milliseconds, as long as fitting a few walkers; numpy's and scipy's BLAS are loaded
+by then, as this module's imports load them)."""
+
+
 def _one_blas_thread():
     """One BLAS thread for the batched fit: its matrix products are many and small (threads only
     add overhead), and the estimates are then the same to the last bit however many threads the
     caller's BLAS runs (a summation split over threads is ordered differently)."""
-    from threadpoolctl import threadpool_limits
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
 
-    return threadpool_limits(limits=1, user_api="blas")
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
 
 
 def _chunks(items: Iterable, size: int) -> Iterator[list]:

@@ -169,6 +169,21 @@ def test_few_cycles_are_summarised_once(caplog):
     assert not caplog.records
 
 
+def test_cycle_counts_are_rounded_down_in_the_messages(caplog):
+    """A walk just under a threshold is never shown as holding it: 1.948 cycles are warned about
+    as '1.94' (under the 1.95 warned below), 0.998 refused as '0.99' (under the 1 needed)."""
+    few = make_recording(example_coefficients(), 1.0, 1.948, rate_hz=1000, walker_id="few")
+    with caplog.at_level(logging.WARNING, logger="stimuli.linear"):
+        fitted = fit_walker(few)
+    assert 1.945 < fitted.n_cycles < 1.95
+    message = next(r.getMessage() for r in caplog.records if "gait cycles" in r.getMessage())
+    assert message.startswith("Walker 'few': only 1.94 gait cycles;"), message
+    short = make_recording(example_coefficients(), 1.0, 0.998, rate_hz=1000, walker_id="short")
+    with pytest.raises(ValueError, match=r"holds 0\.99 gait cycles at 1\.000 Hz; at least 1 is "
+                                         r"needed"):
+        fit_walker(short)
+
+
 def test_the_fit_does_not_depend_on_memory_layout_or_blas_threads(small_set):
     """Bit for bit: a trajectory read from a file is column-ordered, a copy row-ordered; the
     space's checksum hashes the fitted numbers' bytes."""
