@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import add_options, blas_configuration, blas_threads
+from common import add_options, blas_configuration, blas_threads, machine_load
 
 CHILD = """
 import json, resource, sys, time
@@ -91,6 +91,7 @@ def main() -> None:
     args = parser.parse_args()
     with blas_threads(args.threads):
         print(blas_configuration())
+    print(machine_load())
     cases = [tuple(int(x) for x in case.split("x")) for case in args.cases]
     results: dict[tuple, list[dict]] = {case: [] for case in cases}
     with tempfile.TemporaryDirectory() as tmp:
@@ -114,10 +115,17 @@ def main() -> None:
               f"peak {max(r['peak_mib'] for r in runs):.0f} MiB")
         for name, seconds in stages.items():
             print(f"  {name:<24} {seconds:8.3f} s")
+        if len(runs) > 1:
+            each = [r["timings"]["total (no figures)"] for r in runs]
+            print(f"  each run's total: {', '.join(f'{x:.3f}' for x in each)} s; the slowest is "
+                  f"{max(each) / min(each):.2f}x the fastest")
     first = cases[0]
     for case in cases[1:]:
+        ratios = [b["timings"]["total (no figures)"] / a["timings"]["total (no figures)"]
+                  for a, b in zip(results[first], results[case])]
         print(f"\n{case[0]}x{case[1]} takes {totals[case] / totals[first]:.1f} x the time of "
-              f"{first[0]}x{first[1]}")
+              f"{first[0]}x{first[1]} (per round: {', '.join(f'{r:.1f}' for r in ratios)})")
+    print(machine_load())
 
 
 if __name__ == "__main__":

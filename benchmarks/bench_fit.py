@@ -13,7 +13,8 @@ BLAS thread the fit runs on one core, so its CPU time is the time it takes on on
 on a machine shared with other work, wall time also counts the time the process waited for a core.
 The load average is printed with the figures.
 
-Run: ``.venv/bin/python benchmarks/bench_fit.py [--sizes 80 800 8000] [--threads 1] [--repeats 3]``
+Run: ``.venv/bin/python benchmarks/bench_fit.py [--sizes 80 800 8000] [--threads 1] [--repeats 3]
+[--rounds 1]``
 """
 
 from __future__ import annotations
@@ -85,6 +86,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[80, 800, 8000])
     parser.add_argument("--compare-walkers", type=int, default=40)
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="measure the ratios this many times, to see how much they vary")
     add_options(parser)
     args = parser.parse_args()
 
@@ -112,14 +115,24 @@ def main() -> None:
         tasks = {"fit_walkers": lambda: fit_walkers(batch),
                  "first version": lambda: first_version(items),
                  "curve_fit": lambda: curve_fit_all(items)}
-        for label, clock in (("CPU", time.process_time), ("wall", time.perf_counter)):
-            medians = interleaved(tasks, args.repeats, clock=clock)
-            ours = medians["fit_walkers"] / m
-            print(f"\nthe same {m} walkers, {label} time, median of {args.repeats} interleaved "
-                  "runs:")
-            for name, seconds in medians.items():
-                print(f"  {name:<14} {1000 * seconds / m:8.3f} ms/walker   "
-                      f"{seconds / m / ours:6.1f}x the time of fit_walkers")
+        ratios: dict[str, list[float]] = {}
+        for round_ in range(args.rounds):
+            for label, clock in (("CPU", time.process_time), ("wall", time.perf_counter)):
+                medians = interleaved(tasks, args.repeats, clock=clock)
+                ours = medians["fit_walkers"] / m
+                print(f"\nthe same {m} walkers, {label} time, median of {args.repeats} "
+                      f"interleaved runs{f' (round {round_ + 1})' if args.rounds > 1 else ''}:")
+                for name, seconds in medians.items():
+                    print(f"  {name:<14} {1000 * seconds / m:8.3f} ms/walker   "
+                          f"{seconds / m / ours:6.1f}x the time of fit_walkers")
+                    ratios.setdefault(f"{name} / fit_walkers, {label}", []).append(
+                        seconds / m / ours)
+        if args.rounds > 1:
+            print(f"\nthe ratios over {args.rounds} rounds (largest / smallest):")
+            for name, values in ratios.items():
+                if not name.startswith("fit_walkers"):
+                    print(f"  {name:<30} {', '.join(f'{v:.1f}' for v in values)}   "
+                          f"{max(values) / min(values):.2f}")
         print("(curve_fit estimates one ω per coordinate, 45 per walker; the others one per "
               "walker)")
         print(machine_load())
