@@ -5,14 +5,17 @@ session, three sessions from 0°, 30° and 90°) of N random walkers (10 gait cy
 written to a temporary folder first. The analysis (``analysis.pipeline.run_analysis``, 1,000
 permutations per axis) and writing its tables, axes.json and report without figures
 (``analysis.output.write_outputs``) then run in a fresh process, which reports the time of each
-stage and its own peak memory (imports included). Cases (``--cases``, observers x walkers):
+stage (wall time) and its own peak memory (imports included), and the CPU time of the whole (one
+BLAS thread: the time on one core of its own, however busy the machine). Cases (``--cases``,
+observers x walkers):
 
 - ``6x80``: the seed's study; ``6x800``: ten times the walkers; ``1000x80``: an online study.
 
 With ``--figures`` the first case's PNG figures and GIF animations are timed too. Figures are
 medians over ``--repeats`` runs (the processes of a case alternate with the other cases').
 
-Run: ``.venv/bin/python benchmarks/bench_analysis.py [--cases 6x80 6x800 1000x80] [--threads 1]``
+Run: ``.venv/bin/python benchmarks/bench_analysis.py [--cases 6x80 6x800 1000x80] [--threads 1]
+[--repeats 1] [--keep DIR]``
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ threads, figures = int(sys.argv[3]), sys.argv[4] == "1"
 with blas_threads(threads):
     from analysis.output import write_outputs
     from analysis.pipeline import run_analysis
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     analysis = run_analysis(folder / "ratings", folder / "walkers", n_permutations=permutations,
                             include_simulated=True, progress=False)
     compute = time.perf_counter() - start
@@ -47,6 +50,7 @@ with blas_threads(threads):
     write_outputs(analysis, folder / f"out-{{time.monotonic_ns()}}", figures=False)
     timings = dict(analysis.timings, **{{"write tables+report": time.perf_counter() - start}})
     timings["total (no figures)"] = compute + timings["write tables+report"]
+    timings["CPU total (no figures)"] = time.process_time() - start_cpu
     if figures:
         start = time.perf_counter()
         write_outputs(analysis, folder / f"png-{{time.monotonic_ns()}}", figures=True, animations=False)
@@ -87,6 +91,9 @@ def main() -> None:
     parser.add_argument("--cases", nargs="+", default=["6x80", "6x800", "1000x80"])
     parser.add_argument("--permutations", type=int, default=1000)
     parser.add_argument("--figures", action="store_true", help="time the first case's figures")
+    parser.add_argument("--keep", type=Path,
+                        help="write the studies here and keep them; a study already there is "
+                             "used again (writing 1000x80 takes minutes)")
     add_options(parser, repeats=1)
     args = parser.parse_args()
     with blas_threads(args.threads):
@@ -95,14 +102,20 @@ def main() -> None:
     cases = [tuple(int(x) for x in case.split("x")) for case in args.cases]
     results: dict[tuple, list[dict]] = {case: [] for case in cases}
     with tempfile.TemporaryDirectory() as tmp:
+        root = args.keep or Path(tmp)
         for observers, walkers in cases:
+            folder = root / f"{observers}x{walkers}"
+            if (folder / "complete").exists():
+                print(f"(study {observers}x3x{walkers}: {folder}, written before)")
+                continue
             start = time.perf_counter()
-            make_study(Path(tmp) / f"{observers}x{walkers}", observers, walkers)
+            make_study(folder, observers, walkers)
+            (folder / "complete").touch()
             print(f"(study {observers}x3x{walkers} written in {time.perf_counter() - start:.0f} s)",
                   flush=True)
         for repeat in range(args.repeats):
             for i, case in enumerate(cases):
-                folder = Path(tmp) / f"{case[0]}x{case[1]}"
+                folder = root / f"{case[0]}x{case[1]}"
                 results[case].append(run_case(folder, args.permutations, args.threads,
                                               args.figures and i == 0 and repeat == 0))
     totals = {}
