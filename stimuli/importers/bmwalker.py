@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import read_text, write_text
-from ..linear import _phase_shift
+from ..linear import phase_shift
 from ..skeleton import JOINT_INDEX, N_JOINTS
 from ..vector import N_POSITION_VALUES, OMEGA_INDEX, OMEGA_SCALE, VECTOR_LENGTH
 from .errors import MocapImportError
@@ -279,7 +279,7 @@ def convert_bmwalker(arrays: dict[str, np.ndarray], where: str = "BMWalker data"
 
     def vector(coefficients: np.ndarray, omega_scaled: float) -> np.ndarray:
         out = np.empty(VECTOR_LENGTH)
-        out[:N_POSITION_VALUES] = _centre(_phase_shift(coefficients, phi)).ravel()
+        out[:N_POSITION_VALUES] = _centre(phase_shift(coefficients, phi)).ravel()
         out[OMEGA_INDEX] = omega_scaled
         return out
 
@@ -381,7 +381,7 @@ def write_bmwalker(model: BMWalkerModel, out: Path | str, *, alphas: tuple[float
     written.append(write_text(out / "axes.json",
                               json.dumps(document, indent=1, allow_nan=False) + "\n"))
     sliders = [{"name": a.name, "label": a.name, "hint": a.target, "direction": a.direction,
-                "sd": a.sd} for a in axes]
+                "sd": a.sd, "alpha_unit": "BMWalker.js units"} for a in axes]
     page = viewer_model(model.mean, sliders, title="BioMotion Lab walker (BMWalker.js)",
                         source=f"BMWalker.js mean walker and axes, {LICENCE}")
     written.append(write_text(out / "viewer.html", render_page(page)))
