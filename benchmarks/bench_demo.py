@@ -46,6 +46,9 @@ def main() -> None:
     parser.add_argument("--no-animations", action="store_true",
                         help="also time the demo without GIFs, alternating with the full demo")
     args = parser.parse_args()
+    import numpy  # noqa: F401  (the libraries the demo loads, for threadpoolctl to list them)
+    import scipy.linalg  # noqa: F401
+
     print(blas_configuration())
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')} (the demo's "
           "commands limit BLAS to one thread themselves)")
