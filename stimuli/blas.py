@@ -12,16 +12,28 @@ whatever the caller's setting.
 from __future__ import annotations
 
 import contextlib
+import sys
+
+_controller = None
+_modules_seen = -1
 
 
 def one_blas_thread() -> contextlib.AbstractContextManager:
     """A context in which the loaded BLAS libraries (numpy's, scipy's) run one thread.
+
+    Finding the loaded libraries takes threadpoolctl a few milliseconds, more than a small fit, so
+    the controller is kept and made again only when modules were imported since (a module can load
+    another BLAS, e.g. scipy.linalg's).
 
     Returns
     -------
     contextlib.AbstractContextManager
         threadpoolctl's limit, restored on exit.
     """
-    from threadpoolctl import threadpool_limits
+    global _controller, _modules_seen
+    if _controller is None or len(sys.modules) != _modules_seen:
+        from threadpoolctl import ThreadpoolController
 
-    return threadpool_limits(limits=1, user_api="blas")
+        _controller = ThreadpoolController()
+        _modules_seen = len(sys.modules)
+    return _controller.limit(limits=1, user_api="blas")
