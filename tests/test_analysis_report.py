@@ -4,26 +4,18 @@ rated predictions said in words."""
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
-from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from conftest import browser_test
 
 from analysis.cli import main
 from analysis.output import write_outputs, written_summary
 from analysis.pipeline import run_analysis
 from analysis.testing import simulate_study
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-REQUIRE_BROWSER = os.environ.get("EIGENWALKERS_REQUIRE_BROWSER") == "1"
-browser_test = pytest.mark.skipif(
-    not Path(CHROMIUM).exists() and not REQUIRE_BROWSER,
-    reason="no Chromium at /usr/bin/chromium: `make test` installs it when run as root "
-           "(apt-get install chromium)")
 WIDTHS = (1200, 900, 600, 360)
 
 
@@ -124,25 +116,19 @@ MEASURE = """() => ({
 
 
 @browser_test
-def test_figures_keep_their_aspect_ratio_at_any_width(reports):
-    if REQUIRE_BROWSER:
-        import playwright.sync_api as playwright  # make test as root: a missing package fails
-    else:
-        playwright = pytest.importorskip("playwright.sync_api")
+def test_figures_keep_their_aspect_ratio_at_any_width(reports, chromium):
+    """In the run's one Chromium (conftest's ``chromium``: a second Playwright in the same process
+    fails once that one has started, so the test failed after any browser test); a page gets two
+    minutes to load, not Playwright's 30 s, which a busy machine can take for the animations."""
     page = (reports["animated"] / "report.html").as_uri()
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM,
-                                    args=["--no-sandbox", "--disable-gpu",
-                                          "--disable-background-networking", "--no-first-run"])
+    measured = {}
+    for width in WIDTHS:
+        tab = chromium.new_page(viewport={"width": width, "height": 900})
         try:
-            measured = {}
-            for width in WIDTHS:
-                tab = browser.new_page(viewport={"width": width, "height": 900})
-                tab.goto(page)
-                measured[width] = tab.evaluate(MEASURE)
-                tab.close()
+            tab.goto(page, timeout=120_000)
+            measured[width] = tab.evaluate(MEASURE)
         finally:
-            browser.close()
+            tab.close()
     for width, found in measured.items():
         assert found["page"] <= width, f"the page overflows a {width} px window: {found['page']}"
         # Tables wider than the column scroll inside it; at 900 px and more none needs to.
