@@ -485,6 +485,9 @@ def test_the_session_ends_with_its_frame_timing_and_a_real_card_without_vsync_is
 
     monkeypatch.setattr("experiment.window.gl_info.get_renderer",
                         lambda: "NVIDIA GeForce RTX 3060/PCIe/SSE2")
+    # Flips that do not wait, as an idle Xvfb gives them: a busy machine's can look like a display
+    # that waits (medians up to 8 ms), and then there is no vsync-off to warn about.
+    monkeypatch.setattr("experiment.window.measure_flip_intervals", lambda flip: [0.001] * 60)
     display = WindowDisplay(settings, walker_set, simulated=True)
     display.close()
     assert ("The display's flips do not wait for the vertical blank" in caplog.text
