@@ -18,20 +18,30 @@ Writing
     - ``fsync=True``, for raw data (session files and their sidecars): the file and its folder are
       flushed to the disk before this returns, so the file survives a crash or a power cut.
 
-    Temporary files are named ``.partial-<pid>-<random>-<name>`` (the real name last, so that
-    libraries that choose a format from the suffix still see it) and are removed if writing fails.
+    Temporary files are named ``.partial-<pid>-<random>-<stem>~<suffix>``: the real suffix last,
+    so that libraries that choose a format from it still see it, and a ``~`` before it, so that a
+    search for the real files (``*_beh.csv``, the session files) never finds one. They are removed
+    if writing fails; one that a killed process left behind (SIGKILL, a power cut) is removed by
+    the next write of the same file on this computer, with a warning, once its process has ended
+    and it is older than :data:`STALE_PARTIAL_S`.
 """
 
 from __future__ import annotations
 
+import glob
 import gzip
 import io
+import logging
 import os
 import secrets
 import shutil
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
+
+logger = logging.getLogger(__name__)
 
 ENCODING = "utf-8-sig"
 """How text files are read: UTF-8, with a byte-order mark accepted and dropped."""
@@ -66,9 +76,47 @@ def fsync_folder(folder: Path | str) -> None:
         os.close(fd)
 
 
+STALE_PARTIAL_S = 60.0
+"""A temporary file of a process that has ended is removed once it is this old (s): a write takes
+far less, and a process of the same id on another computer sharing the folder has long finished."""
+
+
 def partial_name(path: Path) -> Path:
     """A fresh temporary name beside ``path`` (see the module docstring)."""
-    return path.with_name(f".partial-{os.getpid()}-{secrets.token_hex(3)}-{path.name}")
+    return path.with_name(f".partial-{os.getpid()}-{secrets.token_hex(3)}-{path.stem}~"
+                          f"{path.suffix}")
+
+
+def _running(pid: int) -> bool:
+    """Whether a process of this id runs on this computer (True where that cannot be told)."""
+    if sys.platform == "win32":  # os.kill(pid, 0) would end the process there
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. another user's process
+        return True
+    return True
+
+
+def remove_stale_partials(path: Path | str) -> list[Path]:
+    """Remove the temporary files of ``path`` that killed writers left (see the module
+    docstring); returns them."""
+    path = Path(path)
+    removed = []
+    pattern = f".partial-*-*-{glob.escape(path.stem)}~{glob.escape(path.suffix)}"
+    for partial in sorted(path.parent.glob(pattern)) if path.parent.is_dir() else ():
+        try:
+            pid = int(partial.name.split("-")[1])
+            age = time.time() - partial.stat().st_mtime
+        except (ValueError, OSError):
+            continue
+        if pid != os.getpid() and age > STALE_PARTIAL_S and not _running(pid):
+            partial.unlink(missing_ok=True)
+            removed.append(partial)
+            logger.warning("Removed %s, left by an interrupted write of %s.", partial, path.name)
+    return removed
 
 
 def write_new(path: Path | str, write: Callable[[Path], object], *, replace: bool = False,
@@ -98,6 +146,7 @@ def write_new(path: Path | str, write: Callable[[Path], object], *, replace: boo
     path = Path(path)
     if not replace and path.exists():  # early, so that no work is done for nothing
         raise FileExistsError(f"{path} already exists; it is never overwritten.")
+    remove_stale_partials(path)
     partial = partial_name(path)
     try:
         write(partial)

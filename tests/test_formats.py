@@ -22,7 +22,7 @@ from experiment.formats import (
     split_last_line,
     trial_row,
 )
-from stimuli.files import read_text, write_new, write_text
+from stimuli.files import STALE_PARTIAL_S, partial_name, read_text, write_new, write_text
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 SIDECARS = sorted(GOLDEN.glob("*_beh.json"))
@@ -172,9 +172,49 @@ def test_a_failed_write_leaves_nothing(tmp_path):
 
 
 def test_the_writer_gives_the_temporary_file_the_real_suffix(tmp_path):
+    """The suffix stays (imageio, pandas choose the format by it); the real files' search patterns
+    do not find the temporary (a killed run's temporary session file stopped the analysis)."""
+    import fnmatch
+
+    from experiment.formats.session import SESSION_GLOB
+
     seen = []
     write_new(tmp_path / "walker.gif", lambda p: (seen.append(p.name), p.write_bytes(b"GIF89a")))
-    assert seen[0].startswith(".partial-") and seen[0].endswith("-walker.gif")
+    assert seen[0].startswith(".partial-") and seen[0].endswith("-walker~.gif")
+    name = "sub-01_ses-1_task-happysad_acq-view0_beh.csv"
+    write_text(tmp_path / name, "x\n")
+    assert fnmatch.fnmatch(name, SESSION_GLOB)
+    assert not fnmatch.fnmatch(partial_name(tmp_path / name).name, SESSION_GLOB)
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path, caplog):
+    """Only one whose process has ended and that is older than STALE_PARTIAL_S."""
+    import logging
+    import os
+    import subprocess
+    import sys
+    import time
+
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                           capture_output=True, text=True, check=True)
+    dead = int(ended.stdout)
+    old = time.time() - STALE_PARTIAL_S - 10
+    left = {}
+    for key, pid, age in (("stale", dead, old), ("young", dead, None),
+                          ("running", os.getppid(), old)):
+        partial = tmp_path / f".partial-{pid}-{key[:3]}abc-a~.txt"
+        partial.write_text("half")
+        if age is not None:
+            os.utime(partial, (age, age))
+        left[key] = partial
+    other = tmp_path / f".partial-{dead}-oldabc-b~.txt"  # another file's
+    other.write_text("half")
+    os.utime(other, (old, old))
+    with caplog.at_level(logging.WARNING, logger="stimuli.files"):
+        write_text(tmp_path / "a.txt", "whole\n")
+    assert not left["stale"].exists()
+    assert left["young"].exists() and left["running"].exists() and other.exists()
+    assert f"Removed {left['stale']}, left by an interrupted write of a.txt." in caplog.text
 
 
 def test_read_text_drops_a_byte_order_mark(tmp_path):

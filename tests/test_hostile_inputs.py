@@ -33,6 +33,7 @@ import pytest
 from analysis.cli import main as analysis_main
 from experiment.cli import main as experiment_main
 from stimuli.cli import main as stimuli_main
+from stimuli.files import partial_name
 from stimuli.testing import example_coefficients, example_walker_set
 from stimuli.vector import make_vector, write_walker_vector
 from stimuli.walkerset import write_walker_set
@@ -541,6 +542,12 @@ ACCEPTED = [
          ["no viewpoint model of happy:sad: "], all_ratings("3")),
     Case("analysis-no-complete-session-yet", ANALYSE,
          ["no axis happy: no session of happy:sad is complete yet"], only_incomplete_sessions),
+    # A run killed while it created a session file leaves its temporary file; the analysis and
+    # the export refused the whole study over it ('the file name does not follow …').
+    Case("analysis-temporary-of-a-killed-run", ANALYSE, [],
+         write_file(str(partial_name(Path(SESSION))), "observer,scale\n")),
+    Case("bids-temporary-of-a-killed-run", ["experiment", "export-bids", "data", "--out", "bids"],
+         [], write_file(str(partial_name(Path(SESSION))), "observer,scale\n")),
     Case("lab-attributes-cover-more-walkers", [*IMPORT, "--attributes", "attributes.csv"],
          ["attributes.csv: 1 of 2 rows matched walkers of the set (1 for other walkers: "
           "99_01)"],
