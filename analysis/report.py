@@ -256,6 +256,8 @@ def _viewpoint_section(a: Analysis) -> str:
                    f"{m.n_walkers} walkers. Viewpoint: χ²({m.wald_df}) = {m.wald_chi2:.2f}, "
                    f"p = {_p(m.wald_p)}{flag}. Variances: {parts}.</p>")
         out.append(_table(["term", "estimate", "SE", "z", "p", "95% CI"], rows))
+        for warning in m.warnings:
+            out.append(f'<p class="bad">{_e(warning)}</p>')
         for note in m.notes:
             out.append(f"<p class=muted>{_e(note)}</p>")
     return "\n".join(out)

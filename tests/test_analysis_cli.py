@@ -576,5 +576,7 @@ def test_a_platform_confounded_with_one_observer_is_warned_about(tmp_path, small
     assert f"WARNING: viewpoint model of happy:sad: {warning}" in printed
     text = (tmp_path / "out" / "viewpoint_effects.txt").read_text()
     assert f"WARNING: {warning}" in text
+    report = (tmp_path / "out" / "report.html").read_text(encoding="utf-8")
+    assert '<p class="bad">platform is constant within every observer (lab: ' in report
     row = next(line for line in text.splitlines() if line.startswith("C(platform"))
     assert row.startswith("C(platform, Treatment('lab'))[T.online]  ") and len(row.split()) == 8
