@@ -23,6 +23,7 @@ from stimuli.cliutils import (
 from stimuli.space import EigenwalkerSpace
 from stimuli.walkerset import WalkerSetError, read_walker_set
 
+from .caveats import disagreement_note, headline_why, weak_axis_note
 from .output import check_out_dir, write_outputs, written_summary
 from .pipeline import run_analysis
 from .predict import check_out_file, check_same_space, predict_walkers, read_model, write_predictions
@@ -97,29 +98,47 @@ def _print_data(data) -> None:
 
 
 def _print_axes(analysis) -> None:
-    """One line an axis: the fit, its cross-validated figures (in the space of all walkers and
-    refitted without the held-out ones), the noise ceiling and the permutation p-value."""
+    """One line an axis: the in-sample fit, its cross-validated figures (the headline first, in
+    the space of all walkers; then refitted without the held-out ones), the noise ceiling and the
+    permutation p-value; then which figure is the headline, and a note on every axis whose figures
+    are not to be trusted (:mod:`analysis.caveats`)."""
     grouped = any(r.axis.metrics.groups for r in analysis.axes)
     by = "group" if grouped else "walker"
     name = next((v.name for r in analysis.axes for v in r.axis.metrics.validation if v.by == by),
                 "leave-one-out")
-    print(f"axis           walkers     R²   {name:<16} {'space refitted':<16}"
+    classifies = any(r.axis.metrics.classifies for r in analysis.axes)
+    print(f"axis           walkers  in-sample R²  {'headline: ' + name:<32}"
+          + (" majority" if classifies else "") + f" {'space refitted':<16}"
           + (f" {'leave-one-out':<16}" if grouped else "") + " ceiling   permutation p")
+    notes = []
     for result in analysis.axes:
         m = result.axis.metrics
         cells = [(v.text() if (v := m.cross_validation(by, space)) else "-")
                  for space in ("fixed", "refitted")]
         if grouped:
             cells.append(v.text() if (v := m.cross_validation("walker", "fixed")) else "-")
+        if classifies:
+            cells[0] = f"{cells[0]:<32} " + ("-" if m.base_rate is None
+                                             else f"{100 * m.base_rate:.1f}%").rjust(8)
         ceiling = "-" if m.noise_ceiling is None else f"{m.noise_ceiling:.2f}"
-        print(f"{result.axis.name:<14} {m.n_walkers:7d} {m.r2:6.3f}   "
-              + " ".join(f"{c:<16}" for c in cells) + f" {ceiling:>7}   {m.p_text()}")
+        weak = m.weakness()
+        print(f"{result.axis.name:<14} {m.n_walkers:7d}  {m.r2:12.3f}  {cells[0]:<32} "
+              + " ".join(f"{c:<16}" for c in cells[1:]) + f" {ceiling:>7}   {m.p_text()}"
+              + ("   NOT SIGNIFICANT" if weak else ""))
+        for note in (weak_axis_note(m), disagreement_note(m)):
+            if note:
+                notes.append(f"  {result.axis.name}: {note}")
     column = analysis.options.get("groups")
     print(f"({name}: each walker predicted from "
           + (f"the walkers of the other {column}s" if grouped else "the others")
           + ", in the eigenwalker space of all walkers; space refitted: that space fitted again "
-          "without the held-out walkers; ceiling: the largest r the rated axes' reliability "
-          "allows)")
+          "without the held-out walkers; majority: the accuracy of always guessing the larger "
+          "class; ceiling: the largest r the rated axes' reliability allows)")
+    print(headline_why(grouped, column if grouped else None))
+    if notes:
+        print("axes without a reliable signal, or whose r the p-value contradicts:")
+        for note in notes:
+            print(note)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -27,13 +27,16 @@ figcaption { color: #555; font-size: 0.88em; margin-top: 0.3em; }
 .walkers img { background: black; } .walkers figcaption { max-width: 36em; }
 .pair { display: flex; gap: 1em; align-items: flex-start; }
 .pair figure { flex: 0 1 auto; min-width: 0; margin: 0.4em 0; }
-@media (max-width: 900px) { .pair { flex-wrap: wrap; } }
+.pair.grids figure { flex: 1 1 0; }
+@media (max-width: 900px) { .pair { flex-wrap: wrap; } .pair.grids figure { flex: 1 1 100%; } }
 code { background: #f4f4f4; padding: 0 0.2em; }
 """
 """Figures keep their aspect ratio at any width: images are only ever scaled down, uniformly
 (``max-width`` with ``height: auto``), and the two figures of a ``.pair`` sit in flex items that
 shrink together (never stretched to the row's height, ``align-items: flex-start``); below 900 px they
-wrap onto two lines."""
+wrap onto two lines. The walker grids along an axis's discriminant and pattern (``.pair.grids``) are
+drawn at one size side by side (the animation has the still's panel and dot size), shrinking
+together."""
 
 
 def count(n: int, what: str) -> str:

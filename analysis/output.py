@@ -196,8 +196,8 @@ def _figures(analysis: Analysis, folder: Path, *, animations: bool) -> dict[str,
                 analysis.space, result, folder / f"axis_{name}_pattern.png", direction="pattern")
         if animations:
             made[f"{name}:animation"] = fig.axis_walkers(
-                analysis.space, result, folder / f"axis_{name}_walkers.gif", panel_px=144,
-                fps=15.0, dot_px=4.0)
+                analysis.space, result, folder / f"axis_{name}_walkers.gif", fps=15.0)
+            # the still's panel and dot size: the report shows it beside the pattern's still
     return made
 
 

@@ -28,6 +28,7 @@ from stimuli.reference import PopulationReference
 from stimuli.space import EigenwalkerSpace, default_components
 from stimuli.walkerset import WalkerSet, read_walker_set
 
+from .caveats import overfitting_warning
 from .ceiling import noise_ceiling
 from .confounds import Confound, confounds, height_shares
 from .describe import describe_axis, feature_spread
@@ -75,7 +76,9 @@ class Analysis:
     :func:`analysis.sensitivity.k_sensitivity`; ``height_shares`` the share of body height in each
     leading eigenwalker and ``confounds`` the categorical columns that explain a feature or an
     eigenwalker (:mod:`analysis.confounds`); ``warnings`` what the CLI and the top of the report
-    say before anything else (shared subjects without groups, confounds).
+    say before anything else (shared subjects without groups, too many eigenwalkers for the walkers
+    or groups, confounds); ``overfitting`` the second of them
+    (:func:`analysis.caveats.overfitting_warning`), None when k passes the rule.
     """
 
     ratings: RatingData | None
@@ -96,6 +99,7 @@ class Analysis:
     height_shares: list[float] = field(default_factory=list)
     confounds: list[Confound] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    overfitting: str | None = None
 
     def axes_document(self) -> AxesDocument:
         """The axes, the space and the prediction data, as axes.json holds them."""
@@ -330,7 +334,11 @@ def run_analysis(ratings_dir: Path | str | None, walkers_dir: Path | str, *,
     analysis.height_shares = height_shares(space, raw_vectors)
     analysis.confounds = confounds(attributes, space, vectors, groups=groups)
     shared = shared_groups_warning(walker_set, groups)
-    analysis.warnings = ([shared] if shared else []) + [
+    n_groups = None if group_labels is None else len(set(group_labels))
+    analysis.overfitting = overfitting_warning(space.n_components_, space.n_walkers_, n_groups,
+                                               groups)
+    analysis.warnings = ([shared] if shared else []) + (
+        [analysis.overfitting] if analysis.overfitting else []) + [
         f"Possible confound: {c.text()}." for c in analysis.confounds]
     for warning in analysis.warnings:  # the CLI prints them, the report shows them at the top
         logger.info("%s", warning)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from stimuli.records import AxisMetrics
 
+from .caveats import disagreement_note, headline_why, weak_axis_note
 from .describe import DEFINITIONS, FEATURES, NEAR_ZERO, SMALL_CHANGE, format_value
 from .htmlkit import e, figure, num, table
 from .pipeline import Analysis, AxisResult
@@ -30,13 +31,13 @@ def _cv_text(metrics: AxisMetrics, by: str, space: str) -> str:
 
 
 def _headline(metrics: AxisMetrics) -> str:
-    """The headline figure with its scheme: ``leave-one-subject-out r = +0.41``."""
-    figure_ = metrics.cross_validation(metrics.primary_by, "fixed")
-    if figure_ is None:
-        value = (f"{100 * metrics.loo_accuracy:.1f}% correct" if metrics.classifies
-                 else f"r = {num(metrics.loo_r)}")
-        return f"leave-one-out {value}"
-    return f"{figure_.name} {figure_.text()}"
+    """The headline figure with its scheme and base rate: ``leave-one-subject-out r = +0.41``,
+    ``leave-one-out 80.0% correct (majority 60.0%)``."""
+    name, value = metrics.headline_value()
+    if value is None:
+        return f"{name} –"
+    return f"{name} " + (metrics.accuracy_text(value) if metrics.classifies
+                         else f"r = {value:+.2f}")
 
 
 def _ceiling_cells(metrics: AxisMetrics) -> tuple[str, str]:
@@ -53,19 +54,29 @@ def summary(a: Analysis) -> str:
     by = "group" if grouped else "walker"
     name = next((v.name for r in a.axes for v in r.axis.metrics.validation if v.by == by),
                 "leave-one-out")
-    rows = []
+    classifies = any(r.axis.metrics.classifies for r in a.axes)
+    rows, notes = [], []  # (the base rate goes under the headline accuracy: no wider table)
     for r in a.axes:
         m = r.axis.metrics
         ceiling, ratio = _ceiling_cells(m)
-        rows.append([e(r.axis.name), e(r.axis.kind), m.n_walkers, num(m.r2),
-                     _cv_text(m, by, "fixed"), _cv_text(m, by, "refitted"),
+        weak = m.weakness()
+        base = m.base_rate
+        rows.append([e(r.axis.name) + (" <b class=bad>n.s.</b>" if weak else ""),
+                     e(r.axis.kind), m.n_walkers, num(m.r2),
+                     "<b>" + _cv_text(m, by, "fixed") + "</b>"
+                     + ("" if base is None else
+                        f"<br><span class=muted>majority {100 * base:.1f}%</span>"),
+                     _cv_text(m, by, "refitted"),
                      *([_cv_text(m, "walker", "fixed")] if grouped else []), ceiling, ratio,
                      "–" if r.axis.pattern is None else num(r.axis.pattern.cosine, 2),
                      e(m.p_text())])
-    header = ["axis", "kind", "walkers", "R²", name, f"{name}, space refitted",
+        notes += [f"<li><b>{e(r.axis.name)}</b>: {e(note)}</li>"
+                  for note in (weak_axis_note(m), disagreement_note(m)) if note]
+    header = ["axis", "kind", "walkers", "in-sample R²", name,
+              "space refitted",
               *(["leave-one-out"] if grouped else []), "noise ceiling", "r / ceiling",
               "cos(filter, pattern)", "permutation"]
-    text = (f"<p><b>{e(name)}</b> predicts each walker "
+    text = (f"<p><b>{e(name)}</b>, the headline figure (bold), predicts each walker "
             + ("with its whole group held out" if grouped else "from the others")
             + " in the eigenwalker space of all walkers, as the seed's analysis does; <b>space "
             "refitted</b> also fits the eigenwalker space again without the held-out walkers, so "
@@ -79,8 +90,19 @@ def summary(a: Analysis) -> str:
             "what differs between the walkers (1: the same direction). The permutation p-value "
             "compares R² with that of r permuted "
             + ("across groups" if grouped else "across walkers")
-            + "; when no permutation reached it, p is below 1/(N + 1).</p>")
-    return table(header, rows) + text
+            + "; when no permutation reached it, p is below 1/(N + 1)."
+            + (" <b>Majority</b> under an accuracy: the base rate, the accuracy of always "
+               "guessing the larger class, the chance level an accuracy is read against."
+               if classifies else "")
+            + " <b>n.s.</b>: no reliable signal (see below)."
+            + "</p>"
+            + f"<p>{e(headline_why(grouped, a.options.get('groups') if grouped else None))}</p>")
+    overfit = (f'<p class="bad"><b>{e(a.overfitting)}</b></p>'
+               if a.overfitting else "")
+    caveats = ("<p>Axes without a reliable signal, or whose r the p-value contradicts (their "
+               "pictures and descriptions below show what the fit found, not an effect):</p><ul>"
+               + "".join(notes) + "</ul>") if notes else ""
+    return overfit + table(header, rows) + text + caveats
 
 
 def sensitivity(a: Analysis, figures: dict) -> str:
@@ -154,10 +176,10 @@ def _walkers(name: str, figures: dict, description: dict) -> str:
             href = f"{still.parent.name}/{still.name}"
             link = (f' The still frame at {frame}, larger: <a href="{e(href)}"><code>'
                     f"{e(href)}</code></a>.")
-        return figure(animation, f"{what} (animation)", _animation_caption(description) + link,
-                      css="walkers")
-    return figure(still, f"{what} (still frame)", f"Still frame at {frame}; no animation was "
-                  "made.", css="walkers")
+        return figure(animation, f"{what} (animation)", "Along the discriminant: "
+                      + _animation_caption(description) + link, css="walkers")
+    return figure(still, f"{what} (still frame)", f"Along the discriminant: still frame at "
+                  f"{frame}; no animation was made.", css="walkers")
 
 
 def _validation_table(m: AxisMetrics) -> str:
@@ -166,8 +188,8 @@ def _validation_table(m: AxisMetrics) -> str:
         if v.space != "fixed":
             continue
         refitted = m.cross_validation(v.by, "refitted")
-        rows.append([e(v.name), v.n_folds, e(v.text()), num(v.q2, 3),
-                     "–" if refitted is None else e(refitted.text()),
+        rows.append([e(v.name), v.n_folds, e(m.figure_text(v)), num(v.q2, 3),
+                     "–" if refitted is None else e(m.figure_text(refitted)),
                      "–" if refitted is None else num(refitted.q2, 3)])
     if not rows:
         return ""
@@ -185,25 +207,34 @@ def axis_block(a: Analysis, result: AxisResult, figures: dict) -> str:
         ceiling = (f" Noise ceiling {ceiling_text} ({e(m.ceiling_source)}); the headline r is "
                    f"{ratio} of it.")
     out = [f"<h3 id='axis-{e(name)}'>{e(name)} <span class=muted>({e(axis.kind)})</span></h3>",
+           *([f'<p class="bad"><b>{e(weak)}</b> The pictures and the description below '
+              "show what the fit found in these walkers; they are not evidence of an effect.</p>"]
+             if (weak := weak_axis_note(m)) else []),
+           *([f'<p class="bad">{e(note)}</p>'] if (note := disagreement_note(m)) else []),
            f"<p>r = {e(axis.target)} [{e(axis.unit)}], {m.n_walkers} walkers. "
-           f"R² = {num(m.r2)}, {e(_headline(m))}, {e(m.p_text())} ({m.n_permutations} "
+           f"In-sample R² = {num(m.r2)} (the fit to these walkers, not a prediction); headline "
+           f"{e(_headline(m))}, {e(m.p_text())} ({m.n_permutations} "
            f"permutations{' across groups' if m.groups else ''}). One population SD along the "
            f"discriminant ({axis.sd:.1f} units of the walker vector) changes the predicted r by "
            f"{m.target_change_per_sd:.3g} ({e(axis.unit)}).{ceiling}</p>",
            _validation_table(m)]
-    directions = [("filter", axis.description, _walkers(name, figures, axis.description))]
+    grids = [_walkers(name, figures, axis.description)]
+    directions = [("filter", axis.description)]
     if axis.pattern is not None:
-        directions.append(("pattern", axis.pattern.description, figure(
+        grids.append(figure(
             figures.get(f"{name}:pattern"), f"{name} walkers along the pattern",
-            "Still frame at t = 0, walkers at −3 SD, the mean and +3 SD of the pattern.",
-            css="walkers")))
+            "Along the pattern: still frame at t = 0, walkers at −3 SD, the mean and +3 SD of "
+            "the pattern.", css="walkers"))
+        directions.append(("pattern", axis.pattern.description))
         out.append(f"<p>The discriminant and its pattern have cosine "
                    f"{axis.pattern.cosine:.2f}; one SD along the pattern is "
                    f"{axis.pattern.sd:.1f} units of the walker vector.</p>")
-    for direction, description, walkers in directions:
+    if any(grids):
+        # side by side at one size: the animation's smaller frames are scaled to the still's
+        out.append('<div class="pair grids">' + "".join(grids) + "</div>")
+    for direction, description in directions:
         title, words = DIRECTION_WORDS[direction]
-        out += [f"<h4>{e(title)}</h4>", f"<p>{e(words)}</p>", walkers,
-                _description_table(description)]
+        out += [f"<h4>{e(title)}</h4>", f"<p>{e(words)}</p>", _description_table(description)]
     out.append('<div class="pair">' + figure(figures.get(f"{name}:loadings"), "loadings") +
                figure(figures.get(f"{name}:fit"), "held-out fit") + "</div>")
     return "\n".join(out)

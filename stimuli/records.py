@@ -286,6 +286,73 @@ class AxisMetrics(Record):
         """``"group"`` when the axis was validated by group, else ``"walker"``."""
         return "group" if self.cross_validation("group", "fixed") is not None else "walker"
 
+    @property
+    def headline(self) -> CrossValidation | None:
+        """The axis's headline figure: leave-one-group-out when validated by group, else
+        leave-one-out, in the space of all walkers (the seed's scheme; the refitted space is shown
+        beside it). None for metrics written before cross-validations were stored."""
+        return self.cross_validation(self.primary_by, "fixed")
+
+    @property
+    def base_rate(self) -> float | None:
+        """For a ±1 target (sex): the accuracy of always guessing the majority class, the chance
+        level an accuracy is read against; None otherwise."""
+        if not self.classifies or self.target_mean is None:
+            return None
+        return (1.0 + abs(self.target_mean)) / 2.0
+
+    def headline_value(self) -> tuple[str, float | None]:
+        """(name of the scheme, its value: accuracy for a ±1 target, else r)."""
+        figure = self.headline
+        if figure is not None:
+            return figure.name, figure.value
+        return "leave-one-out", self.loo_accuracy if self.classifies else self.loo_r
+
+    def accuracy_text(self, accuracy: float | None) -> str:
+        """``80.0% correct (majority 60.0%)``: an accuracy beside its base rate."""
+        if accuracy is None:
+            return "–"
+        base = self.base_rate
+        return f"{100 * accuracy:.1f}% correct" + (
+            "" if base is None else f" (majority {100 * base:.1f}%)")
+
+    def figure_text(self, figure: CrossValidation | None) -> str:
+        """A cross-validated figure as printed: ``r = +0.65`` or ``80.0% correct (majority
+        60.0%)``; ``–`` when missing."""
+        if figure is None or figure.value is None:
+            return "–"
+        return self.accuracy_text(figure.accuracy) if figure.accuracy is not None else figure.text()
+
+    def headline_text(self) -> str:
+        """``leave-one-subject-out r = +0.65, p = 0.60``: the headline figure, named, with its
+        permutation p-value (when tested)."""
+        name, value = self.headline_value()
+        if value is None:
+            shown = "–"
+        elif self.classifies:
+            shown = self.accuracy_text(value)
+        else:
+            shown = f"r = {value:+.2f}"
+        p = self.p_text()
+        return f"{name} {shown}" + ("" if p == "–" else f", {p}")
+
+    def weakness(self, alpha: float = 0.05) -> str | None:
+        """Why the axis shows no reliable signal, or None: the permutation p-value at or above
+        ``alpha``, or the headline figure at chance (an accuracy not above the majority base rate,
+        an r not above 0)."""
+        reasons = []
+        if self.permutation_p is not None and self.n_permutations and self.permutation_p >= alpha:
+            reasons.append(f"not significant ({self.p_text()} ≥ {alpha:g})")
+        name, value = self.headline_value()
+        if value is not None:
+            base = self.base_rate
+            if self.classifies and base is not None and value <= base + 1e-12:
+                reasons.append(f"{name} at chance ({100 * value:.1f}% correct, no better than "
+                               f"always guessing the majority, {100 * base:.1f}%)")
+            elif not self.classifies and value <= 0:
+                reasons.append(f"{name} at chance (r = {value:+.2f} ≤ 0)")
+        return "; ".join(reasons) or None
+
     def to_dict(self) -> dict:
         out = {}
         for key in self.__dataclass_fields__:

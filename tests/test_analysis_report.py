@@ -59,8 +59,9 @@ def test_each_walker_grid_is_shown_once_with_a_caption(reports):
     for name in axes:
         assert f'<a href="figures/axis_{name}_walkers.png">' in animated
         assert (reports["animated"] / "figures" / f"axis_{name}_walkers.png").is_file()
-    captions = re.findall(r"<figcaption>Animation, looping every (\d\.\d\d) s: two gait cycles of "
-                          r"the mean walker \((\d\.\d\d) Hz\)\. The other walkers move at their "
+    captions = re.findall(r"<figcaption>Along the discriminant: Animation, looping every "
+                          r"(\d\.\d\d) s: two gait cycles of the mean walker \((\d\.\d\d) Hz\)\. "
+                          r"The other walkers move at their "
                           r"own gait frequencies \(\d\.\d\d Hz at -3 SD and \d\.\d\d Hz at \+3 "
                           r"SD\), so their loops do not close exactly\. The still frame at t = 0 "
                           r"\(the right ankle furthest in front of the left\), larger:", animated)
@@ -76,8 +77,9 @@ def test_each_walker_grid_is_shown_once_with_a_caption(reports):
     still = _report(reports, "still")
     assert "data:image/gif;base64," not in still
     assert still.count("data:image/png;base64,") == 5 + 4 * len(axes)
-    assert still.count("<figcaption>Still frame at t = 0 (the right ankle furthest in front of the "
-                       "left); no animation was made.</figcaption>") == len(axes)
+    assert still.count("<figcaption>Along the discriminant: still frame at t = 0 (the right "
+                       "ankle furthest in front of the left); no animation was made."
+                       "</figcaption>") == len(axes)
     assert "<img" not in _report(reports, "bare")
 
 

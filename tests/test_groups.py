@@ -71,8 +71,9 @@ def test_grouped_run(walks, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "Run with --groups" not in printed
     header = next(line for line in printed.splitlines() if line.startswith("axis "))
-    assert header.split()[3:] == ["leave-one-subject-out", "space", "refitted", "leave-one-out",
-                                  "ceiling", "permutation", "p"]
+    assert header.split()[2:] == ["in-sample", "R²", "headline:", "leave-one-subject-out",
+                                  "majority", "space", "refitted", "leave-one-out", "ceiling",
+                                  "permutation", "p"]
     metrics = pd.read_csv(tmp_path / "grouped" / "axis_metrics.csv").set_index("axis")
     assert (metrics["groups"] == "subject").all()
     # A trait of the person, with 4 walks each: leave-one-out is optimistic against leaving

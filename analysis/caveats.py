@@ -1,0 +1,118 @@
+"""What a reader must know before trusting an axis's figures: too many eigenwalkers for the walkers
+or groups (overfitting), which figure is the headline, an r that its p-value contradicts, and an
+axis without a reliable signal. The CLI and the report print the same sentences.
+
+The overfitting rule
+--------------------
+An axis is a least-squares fit of k eigenwalker scores plus an intercept. With n walkers it has
+n − k − 1 residual degrees of freedom, and its in-sample R² is close to 1 for any target once k
+nears n. With ``--groups`` the independent units are the G groups: a target that is one value per
+group (a subject's sex, age or weight) is matched exactly by k + 1 ≥ G parameters. So the analysis
+warns when
+
+    k > n / 3   (fewer than three walkers per eigenwalker), or, with groups,   k > G − 2
+
+(at most G − 2 eigenwalkers leave a group's value at least one degree of freedom to be predicted
+rather than fitted). The largest k that passes is suggested for ``--components``; the k-sensitivity
+figure shows how much the figures move with k.
+"""
+
+from __future__ import annotations
+
+import math
+
+from stimuli.records import AxisMetrics
+
+HEADLINE_WHY = (
+    "The headline figure is the {name} one in the space of all walkers (the seed's scheme): each "
+    "walker is predicted by an axis fitted without it{group}. The figure with the space refitted "
+    "also leaves the held-out walkers out of the eigenwalkers and is fully out of sample; when "
+    "the two disagree much, the axis depends on which walkers shape the space, and neither is "
+    "stable (see the k-sensitivity). The in-sample R² measures the fit to the walkers it was "
+    "fitted to, never how well it predicts. The permutation p-value tests that fit against "
+    "targets shuffled {across}, so it accounts for the number of eigenwalkers and of independent "
+    "{units}.")
+
+NEGATIVE_R = (
+    "A cross-validated r well below 0 means no signal, not an opposite one: each held-out walker "
+    "is predicted from the others, and when the axis only fits noise, leaving out a walker with a "
+    "high value lowers the others' mean, so its prediction regresses the other way.")
+
+
+def largest_safe_k(n_walkers: int, n_groups: int | None = None) -> int:
+    """The largest number of eigenwalkers the overfitting rule (see the module) allows:
+    ⌊n / 3⌋, and at most G − 2 with G groups; at least 1."""
+    k = n_walkers // 3
+    if n_groups is not None:
+        k = min(k, n_groups - 2)
+    return max(k, 1)
+
+
+def overfitting_warning(n_components: int, n_walkers: int, n_groups: int | None = None,
+                        column: str | None = None) -> str | None:
+    """The warning when k eigenwalkers are many against ``n_walkers`` or ``n_groups`` (see the
+    module), naming what to do; None when the rule passes."""
+    safe = largest_safe_k(n_walkers, n_groups)
+    if n_components <= safe:
+        return None
+    against = []
+    if n_components > n_walkers / 3:
+        against.append(f"{n_walkers} walkers (the rule: k ≤ n/3 = {n_walkers // 3})")
+    if n_groups is not None and n_components > n_groups - 2:
+        against.append(f"{n_groups} independent {column or 'group'}s (the rule: k ≤ groups − 2 "
+                       f"= {n_groups - 2})")
+    return (f"Likely overfitting: {n_components} eigenwalkers are many against "
+            + " and ".join(against)
+            + ". The in-sample R² is then close to 1 on any axis and says nothing, and the "
+            "cross-validated figures swing with k. Analyse again with a smaller --components "
+            f"(at most {safe} by this rule) and read the k-sensitivity figure "
+            "(k_sensitivity.png, k_sensitivity.csv) before quoting a figure.")
+
+
+def disagreement_note(metrics: AxisMetrics, alpha: float = 0.05) -> str | None:
+    """One sentence when the headline figure looks strong but its permutation p-value is not
+    significant (few independent groups behind many walkers); None otherwise."""
+    p = metrics.permutation_p
+    if p is None or not metrics.n_permutations or p < alpha:
+        return None
+    name, value = metrics.headline_value()
+    if value is None:
+        return None
+    if metrics.classifies:
+        base = metrics.base_rate
+        strong = base is not None and value >= base + 0.1
+        shown = f"{100 * value:.1f}% correct"
+    else:
+        strong = value >= 0.3
+        shown = f"r = {value:+.2f}"
+    if not strong:
+        return None
+    headline = metrics.headline
+    groups = headline.n_folds if headline is not None and headline.by == "group" else None
+    units = (f"only {groups} independent {headline.column}s" if groups is not None
+             else f"{metrics.n_walkers} walkers")
+    return (f"{shown} looks strong, but {metrics.p_text()}: the figure pools "
+            f"{metrics.n_walkers} walkers from {units}, and with so few independent units a "
+            "figure this large arises by chance often; the p-value, from targets permuted "
+            f"{'across groups' if groups is not None else 'across walkers'}, is the honest one.")
+
+
+def headline_why(grouped: bool, column: str | None) -> str:
+    """Which figure is the headline and why (one paragraph)."""
+    name = f"leave-one-{column}-out" if grouped else "leave-one-out"
+    return HEADLINE_WHY.format(
+        name=name, group=f" or any other walker of its {column}" if grouped else "",
+        across=f"across {column}s" if grouped else "across walkers",
+        units=f"{column}s" if grouped else "walkers")
+
+
+def weak_axis_note(metrics: AxisMetrics) -> str | None:
+    """``No reliable signal: …`` when :meth:`AxisMetrics.weakness` finds a reason, adding why a
+    cross-validated r can be strongly negative when it is; None otherwise."""
+    reason = metrics.weakness()
+    if reason is None:
+        return None
+    _, value = metrics.headline_value()
+    negative = (not metrics.classifies and value is not None and not math.isnan(value)
+                and value < -0.1)
+    return f"No reliable signal: {reason}." + (f" {NEGATIVE_R}" if negative else "")
