@@ -118,7 +118,10 @@ def set_name(set_dir: Path | str) -> str:
 
 
 def axis_slider(axis) -> dict:
-    """Slider label and hint of a :class:`stimuli.axes.Axis`: what + means, and how well it predicts."""
+    """Slider label and hint of a :class:`stimuli.axes.Axis`: what + means, and how well it predicts:
+    the analysis's headline figure with its name and permutation p-value
+    (:meth:`stimuli.records.AxisMetrics.headline_text`: leave-one-subject-out when it was grouped),
+    and why the axis has no reliable signal if it has none."""
     metrics = axis.metrics
     if axis.name == "sex":
         label, sign = "sex", "+ = more male"
@@ -127,10 +130,11 @@ def axis_slider(axis) -> dict:
     else:
         label, sign = axis.name.replace("_", " "), f"+ = more {axis.target or axis.name}"
     parts = [sign]
-    if metrics.classifies:
-        parts.append(f"leave-one-out {100 * metrics.loo_accuracy:.0f}% correct")
-    elif metrics.loo_r is not None:
-        parts.append(f"leave-one-out r = {metrics.loo_r:.2f}")
+    if metrics.headline_value()[1] is not None:  # the headline, grouped when grouped
+        parts.append(metrics.headline_text())
+    weak = metrics.weakness()
+    if weak:
+        parts.append(f"no reliable signal: {weak}")
     if metrics.target_change_per_sd is not None:
         parts.append(f"1 SD = {metrics.target_change_per_sd:.3g} {axis.unit}")
     pattern = None

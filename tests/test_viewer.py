@@ -175,16 +175,55 @@ def test_download_is_a_walker_vector_file(browser_page, tmp_path, space, planted
     assert "sex +1.0 SD" in document["label"]
 
 
-def _axes_file(path, space, name="sex", seed=1):
+def _axes_file(path, space, name="sex", seed=1, metrics=None):
     from stimuli.axes import Axis, write_axes
     from stimuli.records import AxisMetrics
 
-    c = np.random.default_rng(seed).normal(size=space.n_components_)
-    direction = space.components_.T @ c / np.linalg.norm(c)
-    axis = Axis(name=name, kind="attribute", target="+1 male, -1 female", unit="sex code ±1",
-                coefficients=c, intercept=0.0, direction=direction, sd=9.0,
-                metrics=AxisMetrics(loo_accuracy=0.9125, target_change_per_sd=0.8))
-    return write_axes(path, space, [axis])
+    metrics = metrics or [AxisMetrics(loo_accuracy=0.9125, target_change_per_sd=0.8)]
+    names = [name] if len(metrics) == 1 else ["sex", "weight_kg"][:len(metrics)]
+    axes = []
+    for i, (axis_name, m) in enumerate(zip(names, metrics)):
+        c = np.random.default_rng(seed + i).normal(size=space.n_components_)
+        direction = space.components_.T @ c / np.linalg.norm(c)
+        axes.append(Axis(name=axis_name, kind="attribute", target="+1 male, -1 female",
+                         unit="sex code ±1", coefficients=c, intercept=0.0, direction=direction,
+                         sd=9.0, metrics=m))
+    return write_axes(path, space, axes)
+
+
+GROUPED = "leave-one-subject-out"
+
+
+@browser_test
+def test_viewer_shows_the_analysis_headline_when_grouped(tmp_path, small_set_dir, space, chromium):
+    """The sliders show the analysis's headline figure, leave-one-subject-out when it was grouped,
+    with the majority base rate of an accuracy and the permutation p; the optimistic leave-one-out
+    is not shown; an axis without a reliable signal says so."""
+    from stimuli.cli import main
+    from stimuli.records import AxisMetrics, CrossValidation
+
+    def grouped(accuracy, r, loo, p):
+        return (CrossValidation("walker", None, "fixed", 30, loo, 0.5,
+                                0.933 if accuracy is not None else None),
+                CrossValidation("group", "subject", "fixed", 8, r, -0.1, accuracy))
+
+    sex = AxisMetrics(n_walkers=30, loo_accuracy=0.933, loo_r=0.84, target_mean=-0.2,
+                      permutation_p=0.03, n_permutations=1000, groups="subject",
+                      validation=grouped(0.8, 0.5, 0.84, 0.03), target_change_per_sd=0.8)
+    weight = AxisMetrics(n_walkers=30, loo_r=0.84, target_mean=70.0, permutation_p=0.597,
+                         n_permutations=1000, groups="subject",
+                         validation=grouped(None, 0.65, 0.84, 0.597), target_change_per_sd=5.0)
+    axes = _axes_file(tmp_path / "axes.json", space, metrics=[sex, weight])
+    out = tmp_path / "viewer.html"
+    assert main(["viewer", "--walkers", str(small_set_dir), "--axes", str(axes),
+                 "--out", str(out)]) == 0
+    _, hints, _ = _header_and_hints(chromium, out)
+    assert len(hints) == 2
+    assert f"{GROUPED} 80.0% correct (majority 60.0%), p = 0.03" in hints[0]
+    assert f"{GROUPED} r = +0.65, p = 0.597" in hints[1]
+    assert all("leave-one-out" not in h and "0.84" not in h and "93" not in h for h in hints)
+    assert "no reliable signal" not in hints[0]
+    assert "no reliable signal: not significant (p = 0.597 ≥ 0.05)" in hints[1]
 
 
 def test_viewer_command_with_axes(tmp_path, small_set_dir, space, capsys):
@@ -198,8 +237,8 @@ def test_viewer_command_with_axes(tmp_path, small_set_dir, space, capsys):
     model = json.loads(re.search(r'<script id="model" type="application/json">(.*?)</script>',
                                  out.read_text(), re.S).group(1))
     assert [a["name"] for a in model["axes"]] == ["sex"]
-    assert "+ = more male · leave-one-out 91% correct · 1 SD = 0.8 sex code ±1" == model["axes"][0][
-        "hint"]
+    assert "+ = more male · leave-one-out 91.2% correct · 1 SD = 0.8 sex code ±1" == model["axes"][
+        0]["hint"]
     np.testing.assert_allclose(model["mean"], space.mean_)
     assert main(["viewer", "--walkers", str(small_set_dir), "--out", str(out)]) == 1
     assert "exists; choose a new file name" in capsys.readouterr().err
