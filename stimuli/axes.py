@@ -585,3 +585,37 @@ def synthesize(source: AxesDocument | EigenwalkerSpace | Path | str, alphas: Map
         unit, sd = by_name[name].along(direction)
         walker = walker + alpha * sd * unit
     return walker
+
+
+def leading_changes(description: Mapping, alpha: float, n: int = 3) -> str:
+    """The ``n`` described features that change most along a direction, at the end of the
+    description on the side of ``alpha``, each against the mean walker and in between-walker SDs:
+    ``at +3 SD: Lateral sway of the pelvis 31.6 mm (mean 25.0; +2.3 walker SD), …``.
+
+    Changes are ranked by the difference between the description's two ends over the feature's
+    between-walker SD; phases and features without that SD are left out. '' when the description
+    has none (written before descriptions measured against the walkers) or ``alpha`` is 0.
+    """
+    alphas = list(description.get("alphas", []))
+    if not alpha or 0.0 not in alphas or len(alphas) < 3:
+        return ""
+    end = len(alphas) - 1 if alpha > 0 else 0
+    middle = alphas.index(0.0)
+    ranked = []
+    for feature in description.get("features", []):
+        values, sd = feature.get("values"), feature.get("walker_sd")
+        if feature.get("unit") == "°" or not sd or not values or len(values) != len(alphas):
+            continue
+        ranked.append((abs(values[-1] - values[0]) / sd, feature, values, sd))
+    ranked.sort(key=lambda item: -item[0])
+    if not ranked:
+        return ""
+
+    def shown(v: float) -> str:
+        return f"{v:.0f}" if abs(v) >= 100 else f"{v:.1f}" if abs(v) >= 10 else f"{v:.3g}"
+
+    parts = [f"{f['label']} {shown(values[end])}{' ' + f['unit'] if f.get('unit') else ''} "
+             f"(mean {shown(values[middle])}; "
+             f"{(values[end] - values[middle]) / sd:+.1f} walker SD)"
+             for _, f, values, sd in ranked[:n]]
+    return f"at {alphas[end]:+g} SD: " + "; ".join(parts)

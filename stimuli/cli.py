@@ -190,7 +190,25 @@ def cmd_render(args: argparse.Namespace) -> int:
     _, frequency = split_vector(vector)
     print(f"wrote {path}: {label}, azimuth {args.azimuth:g}°, elevation {args.elevation:g}°, "
           f"gait frequency {float(frequency):.3f} Hz")
+    if args.axes and args.axis is not None:
+        _print_axis_changes(args)
     return 0
+
+
+def _print_axis_changes(args: argparse.Namespace) -> None:
+    """What changes most along the rendered direction (from its stored description), so that the
+    gait frequency is not read as what the axis is about."""
+    from .axes import leading_changes, read_axes
+
+    axis = next(a for a in read_axes(args.axes).axes if a.name == args.axis)
+    description = (axis.description if args.direction == "filter" or axis.pattern is None
+                   else axis.pattern.description)
+    what = "the discriminant" if args.direction == "filter" else "the pattern"
+    changes = leading_changes(description or {}, args.alpha)
+    if changes:
+        print(f"largest changes along {what} of {args.axis}, {changes}")
+    print(f"(every feature, along the discriminant and along the pattern, which can disagree: "
+          f"the {args.axis} axis's 'in words' tables in the analysis's report.html)")
 
 
 def cmd_viewer(args: argparse.Namespace) -> int:

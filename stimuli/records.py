@@ -342,7 +342,7 @@ class AxisMetrics(Record):
         an r not above 0)."""
         reasons = []
         if self.permutation_p is not None and self.n_permutations and self.permutation_p >= alpha:
-            reasons.append(f"not significant ({self.p_text()} ≥ {alpha:g})")
+            reasons.append(f"not significant ({self.p_text()}, not below {alpha:g})")
         name, value = self.headline_value()
         if value is not None:
             base = self.base_rate
@@ -350,7 +350,7 @@ class AxisMetrics(Record):
                 reasons.append(f"{name} at chance ({100 * value:.1f}% correct, no better than "
                                f"always guessing the majority, {100 * base:.1f}%)")
             elif not self.classifies and value <= 0:
-                reasons.append(f"{name} at chance (r = {value:+.2f} ≤ 0)")
+                reasons.append(f"{name} at chance (r = {value:+.2f}, not above 0)")
         return "; ".join(reasons) or None
 
     def to_dict(self) -> dict:

@@ -228,7 +228,11 @@ def test_render_along_an_axis(analysed, tmp_path, capsys):
     axes = str(analysed[0] / "axes.json")
     assert stimuli_main(["render", "--axes", axes, "--axis", "sex", "--alpha", "-3",
                          "--out", str(tmp_path / "female.png")]) == 0
-    assert "axis sex, -3 SD" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "axis sex, -3 SD" in printed
+    # Not only the gait frequency: the features that change most, in between-walker SDs.
+    assert "largest changes along the discriminant of sex, at -3 SD: " in printed
+    assert printed.count("walker SD)") == 3 and "in the analysis's report.html" in printed
     assert stimuli_main(["render", "--axes", axes, "--out", str(tmp_path / "mean.png")]) == 0
     assert stimuli_main(["render", "--axes", axes, "--axis", "tall", "--out",
                          str(tmp_path / "x.png")]) == 1
@@ -239,7 +243,9 @@ def test_render_along_an_axis(analysed, tmp_path, capsys):
     # Along the pattern: another walker than along the discriminant, as synthesize() gives it.
     assert stimuli_main(["render", "--axes", axes, "--axis", "sex", "--alpha", "-3",
                          "--direction", "pattern", "--out", str(tmp_path / "pattern.png")]) == 0
-    assert "axis sex along its pattern, -3 SD" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "axis sex along its pattern, -3 SD" in printed
+    assert "largest changes along the pattern of sex, at -3 SD: " in printed
     import imageio.v3 as iio
 
     assert not np.array_equal(iio.imread(tmp_path / "pattern.png"),

@@ -223,7 +223,7 @@ def test_viewer_shows_the_analysis_headline_when_grouped(tmp_path, small_set_dir
     assert f"{GROUPED} r = +0.65, p = 0.597" in hints[1]
     assert all("leave-one-out" not in h and "0.84" not in h and "93" not in h for h in hints)
     assert "no reliable signal" not in hints[0]
-    assert "no reliable signal: not significant (p = 0.597 ≥ 0.05)" in hints[1]
+    assert "no reliable signal: not significant (p = 0.597, not below 0.05)" in hints[1]
 
 
 def test_viewer_command_with_axes(tmp_path, small_set_dir, space, capsys):

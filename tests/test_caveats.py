@@ -1,0 +1,163 @@
+"""What the analysis says before a figure is trusted (analysis.caveats): the overfitting warning on
+few subjects, the headline and why, the majority base rate, axes without a reliable signal, and a
+large r that its p-value contradicts; and the render command's leading changes of an axis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.caveats import (
+    disagreement_note,
+    largest_safe_k,
+    overfitting_warning,
+    weak_axis_note,
+)
+from analysis.cli import main
+from stimuli.axes import leading_changes, read_axes
+from stimuli.records import AxisMetrics, CrossValidation
+from stimuli.testing import make_recording, random_coefficients
+from stimuli.walkerset import WalkerSet, write_walker_set
+
+WALKS = (11, 6, 4, 3, 2, 2, 1, 1)  # 30 walks of 8 subjects, 11 of one, as the CMU trial
+
+
+@pytest.fixture(scope="module")
+def few_subjects(tmp_path_factory):
+    """30 walks of 8 subjects whose sex, age and weight are made up per subject (no signal)."""
+    rng = np.random.default_rng(21)
+    walkers, rows = [], []
+    for person, n in enumerate(WALKS):
+        own = random_coefficients(rng)
+        sex = ("female", "male")[person % 3 != 0]
+        age, weight = float(rng.integers(20, 60)), float(rng.integers(55, 90))
+        for walk in range(n):
+            wid = f"{person + 1:02d}_{walk + 1:02d}"
+            walkers.append(make_recording(own + rng.normal(0, 2.0, own.shape), 0.9 + 0.02 * person,
+                                          4, noise_mm=1.0, rng=rng, walker_id=wid,
+                                          start_phase=rng.uniform(0, 2 * math.pi)))
+            rows.append({"walker_id": wid, "sex": sex, "age_years": age, "weight_kg": weight,
+                         "height_cm": 170.0, "source": "lab", "subject": f"{person + 1:02d}"})
+    folder = tmp_path_factory.mktemp("few") / "walkers"
+    write_walker_set(WalkerSet(pd.DataFrame(rows), walkers), folder)
+    return folder, pd.DataFrame(rows)
+
+
+@pytest.fixture(scope="module")
+def analysed(few_subjects, tmp_path_factory):
+    import io
+    from contextlib import redirect_stdout
+
+    out = tmp_path_factory.mktemp("few_out") / "out"
+    printed = io.StringIO()
+    with redirect_stdout(printed):
+        assert main(["run", "--walkers", str(few_subjects[0]), "--out", str(out), "--groups",
+                     "subject", "--permutations", "200", "--no-figures"]) == 0
+    return out, printed.getvalue()
+
+
+def test_the_rule_and_its_warning():
+    assert largest_safe_k(30) == 10 and largest_safe_k(30, 8) == 6 and largest_safe_k(2, 2) == 1
+    assert overfitting_warning(10, 30) is None and overfitting_warning(6, 30, 8, "subject") is None
+    warning = overfitting_warning(15, 30, 8, "subject")
+    assert warning.startswith("Likely overfitting: 15 eigenwalkers are many against 30 walkers "
+                              "(the rule: k ≤ n/3 = 10) and 8 independent subjects (the rule: "
+                              "k ≤ groups − 2 = 6).")
+    assert "a smaller --components (at most 6 by this rule)" in warning
+    assert "k_sensitivity.png" in warning
+    assert "against 30 walkers" not in overfitting_warning(8, 30, 8, "subject")
+
+
+def test_few_subjects_are_warned_about_in_the_cli_and_the_report(analysed):
+    out, printed = analysed
+    assert ("WARNING: Likely overfitting: 15 eigenwalkers are many against 30 walkers (the rule: "
+            "k ≤ n/3 = 10) and 8 independent subjects") in printed
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert report.index("Likely overfitting") < report.index("1. The data")
+    assert report.count("Likely overfitting") == 2  # at the top and above the axes' table
+    # the in-sample R² is labelled as such, beside the headline figure, in both
+    header = next(line for line in printed.splitlines() if line.startswith("axis "))
+    assert "in-sample R²  headline: leave-one-subject-out" in header
+    assert "<th>in-sample R²</th><th class=text>leave-one-subject-out</th>" in report
+    assert "The headline figure is the leave-one-subject-out one" in printed
+    assert "The headline figure is the leave-one-subject-out one" in report
+
+
+def test_base_rate_is_the_majority_share_by_hand(analysed, few_subjects):
+    out, printed = analysed
+    table = few_subjects[1]
+    majority = max((table["sex"] == "male").mean(), (table["sex"] == "female").mean())
+    sex = read_axes(out / "axes.json")["sex"].metrics
+    assert sex.base_rate == pytest.approx(majority, abs=1e-12)
+    line = next(line for line in printed.splitlines() if line.startswith("sex "))
+    assert f"{100 * majority:.1f}%" in line.split()
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert f"majority {100 * majority:.1f}%" in report
+
+
+def test_axes_without_signal_are_marked(analysed):
+    out, printed = analysed
+    metrics = {a.name: a.metrics for a in read_axes(out / "axes.json").axes}
+    weak = [name for name, m in metrics.items() if m.weakness()]
+    assert weak  # made-up attributes: at least one has no signal
+    for name in weak:
+        line = next(line for line in printed.splitlines() if line.startswith(f"{name} "))
+        assert line.endswith("NOT SIGNIFICANT")
+        assert f"  {name}: No reliable signal: " in printed
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert report.count("<b class=bad>n.s.</b>") == len(weak)
+    assert report.count("they are not evidence of an effect") == len(weak)
+
+
+def _metrics(value, p, *, accuracy=False, target_mean=0.0, groups=8):
+    folds = (CrossValidation("walker", None, "fixed", 30, 0.9, 0.5),
+             CrossValidation("group", "subject", "fixed", groups, None if accuracy else value,
+                             0.1, value if accuracy else None))
+    return AxisMetrics(n_walkers=30, loo_r=0.9, loo_accuracy=0.9 if accuracy else None,
+                       permutation_p=p, n_permutations=1000, target_mean=target_mean,
+                       validation=folds, groups="subject")
+
+
+def test_weakness_and_disagreement_sentences():
+    # weight: r = +0.65 with p = 0.597 (the trial's figures)
+    weight = _metrics(0.65, 0.597)
+    assert weight.headline_text() == "leave-one-subject-out r = +0.65, p = 0.597"
+    assert weight.weakness() == "not significant (p = 0.597, not below 0.05)"
+    assert disagreement_note(weight) == (
+        "r = +0.65 looks strong, but p = 0.597: the figure pools 30 walkers from only 8 "
+        "independent subjects, and with so few independent units a figure this large arises by "
+        "chance often; the p-value, from targets permuted across groups, is the honest one.")
+    # sex refitted below the base rate of 60%: at chance
+    sex = _metrics(0.467, 0.2, accuracy=True, target_mean=0.2)
+    assert sex.base_rate == pytest.approx(0.6)
+    assert "leave-one-subject-out at chance (46.7% correct, no better than always guessing the " \
+           "majority, 60.0%)" in sex.weakness()
+    assert disagreement_note(sex) is None
+    assert sex.headline_text() == ("leave-one-subject-out 46.7% correct (majority 60.0%), "
+                                   "p = 0.2")
+    # a strongly negative r: at chance, and why
+    age = _metrics(-0.39, 0.98)
+    note = weak_axis_note(age)
+    assert "leave-one-subject-out at chance (r = -0.39, not above 0)" in note
+    assert "regresses the other way" in note
+    # a real axis: nothing to say
+    good = _metrics(0.6, 0.001)
+    assert good.weakness() is None and weak_axis_note(good) is None
+    assert disagreement_note(good) is None
+
+
+def test_leading_changes_rank_by_walker_sd():
+    description = {"alphas": [-3.0, 0.0, 3.0], "features": [
+        {"label": "Height", "unit": "mm", "values": [1500.0, 1560.0, 1620.0], "walker_sd": 60.0},
+        {"label": "Sway", "unit": "mm", "values": [20.0, 25.0, 31.0], "walker_sd": 2.0},
+        {"label": "Phase", "unit": "°", "values": [10.0, 90.0, 170.0], "walker_sd": 1.0},
+        {"label": "Ratio", "unit": "", "values": [1.3, 1.31, 1.32], "walker_sd": 0.1}]}
+    assert leading_changes(description, 2.0, n=2) == (
+        "at +3 SD: Sway 31.0 mm (mean 25.0; +3.0 walker SD); Height 1620 mm (mean 1560; "
+        "+1.0 walker SD)")
+    assert leading_changes(description, -1.0, n=1) == "at -3 SD: Sway 20.0 mm (mean 25.0; " \
+                                                       "-2.5 walker SD)"
+    assert leading_changes(description, 0.0) == "" and leading_changes({}, 1.0) == ""
