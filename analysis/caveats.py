@@ -91,7 +91,7 @@ def disagreement_note(metrics: AxisMetrics, alpha: float = 0.05) -> str | None:
     groups = headline.n_folds if headline is not None and headline.by == "group" else None
     units = (f"only {groups} independent {headline.column}s" if groups is not None
              else f"{metrics.n_walkers} walkers")
-    return (f"{shown} looks strong, but {metrics.p_text()}: the figure pools "
+    return (f"{shown} looks like a signal, but {metrics.p_text()}: the figure pools "
             f"{metrics.n_walkers} walkers from {units}, and with so few independent units a "
             "figure this large arises by chance often; the p-value, from targets permuted "
             f"{'across groups' if groups is not None else 'across walkers'}, is the honest one.")
@@ -116,3 +116,10 @@ def weak_axis_note(metrics: AxisMetrics) -> str | None:
     negative = (not metrics.classifies and value is not None and not math.isnan(value)
                 and value < -0.1)
     return f"No reliable signal: {reason}." + (f" {NEGATIVE_R}" if negative else "")
+
+
+def axis_notes(metrics: AxisMetrics) -> str | None:
+    """Everything a reader must know about one axis's figures in one paragraph
+    (:func:`weak_axis_note` and :func:`disagreement_note`), or None."""
+    notes = [n for n in (weak_axis_note(metrics), disagreement_note(metrics)) if n]
+    return " ".join(notes) or None

@@ -23,7 +23,7 @@ from stimuli.cliutils import (
 from stimuli.space import EigenwalkerSpace
 from stimuli.walkerset import WalkerSetError, read_walker_set
 
-from .caveats import disagreement_note, headline_why, weak_axis_note
+from .caveats import axis_notes, headline_why
 from .output import check_out_dir, write_outputs, written_summary
 from .pipeline import run_analysis
 from .predict import check_out_file, check_same_space, predict_walkers, read_model, write_predictions
@@ -125,9 +125,8 @@ def _print_axes(analysis) -> None:
         print(f"{result.axis.name:<14} {m.n_walkers:7d}  {m.r2:12.3f}  {cells[0]:<32} "
               + " ".join(f"{c:<16}" for c in cells[1:]) + f" {ceiling:>7}   {m.p_text()}"
               + ("   NOT SIGNIFICANT" if weak else ""))
-        for note in (weak_axis_note(m), disagreement_note(m)):
-            if note:
-                notes.append(f"  {result.axis.name}: {note}")
+        if note := axis_notes(m):
+            notes.append(f"  {result.axis.name}: {note}")
     column = analysis.options.get("groups")
     print(f"({name}: each walker predicted from "
           + (f"the walkers of the other {column}s" if grouped else "the others")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from stimuli.records import AxisMetrics
 
-from .caveats import disagreement_note, headline_why, weak_axis_note
+from .caveats import axis_notes, disagreement_note, headline_why, weak_axis_note
 from .describe import DEFINITIONS, FEATURES, NEAR_ZERO, SMALL_CHANGE, format_value
 from .htmlkit import e, figure, num, table
 from .pipeline import Analysis, AxisResult
@@ -70,8 +70,8 @@ def summary(a: Analysis) -> str:
                      *([_cv_text(m, "walker", "fixed")] if grouped else []), ceiling, ratio,
                      "–" if r.axis.pattern is None else num(r.axis.pattern.cosine, 2),
                      e(m.p_text())])
-        notes += [f"<li><b>{e(r.axis.name)}</b>: {e(note)}</li>"
-                  for note in (weak_axis_note(m), disagreement_note(m)) if note]
+        if note := axis_notes(m):
+            notes.append(f"<li><b>{e(r.axis.name)}</b>: {e(note)}</li>")
     header = ["axis", "kind", "walkers", "in-sample R²", name,
               "space refitted",
               *(["leave-one-out"] if grouped else []), "noise ceiling", "r / ceiling",

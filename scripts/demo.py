@@ -56,8 +56,7 @@ def headline(folder: Path) -> list[str]:
             loo = f"r = {float(row['loo_r']):+.2f}"
         p = ""
         if row["permutation_p"]:
-            value, floor = float(row["permutation_p"]), 1 / (1 + int(row["n_permutations"]))
-            p = f", permutation p {'≤' if value <= floor * 1.0001 else '='} {value:.2g}"
+            p = f", permutation {row['permutation_p_text']}"  # as the table: p < 0.001
         lines.append(f"  {row['axis']:<16} {loo}{p}")
     return lines
 

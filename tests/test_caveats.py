@@ -127,7 +127,7 @@ def test_weakness_and_disagreement_sentences():
     assert weight.headline_text() == "leave-one-subject-out r = +0.65, p = 0.597"
     assert weight.weakness() == "not significant (p = 0.597, not below 0.05)"
     assert disagreement_note(weight) == (
-        "r = +0.65 looks strong, but p = 0.597: the figure pools 30 walkers from only 8 "
+        "r = +0.65 looks like a signal, but p = 0.597: the figure pools 30 walkers from only 8 "
         "independent subjects, and with so few independent units a figure this large arises by "
         "chance often; the p-value, from targets permuted across groups, is the honest one.")
     # sex refitted below the base rate of 60%: at chance
