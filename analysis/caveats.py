@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from stimuli.records import AxisMetrics
 
 HEADLINE_WHY = (
@@ -118,8 +120,35 @@ def weak_axis_note(metrics: AxisMetrics) -> str | None:
     return f"No reliable signal: {reason}." + (f" {NEGATIVE_R}" if negative else "")
 
 
-def axis_notes(metrics: AxisMetrics) -> str | None:
+def axis_notes(metrics: AxisMetrics, predictions: np.ndarray | None = None,
+               target: np.ndarray | None = None, unit: str = "") -> str | None:
     """Everything a reader must know about one axis's figures in one paragraph
-    (:func:`weak_axis_note` and :func:`disagreement_note`), or None."""
-    notes = [n for n in (weak_axis_note(metrics), disagreement_note(metrics)) if n]
-    return " ".join(notes) or None
+    (:func:`weak_axis_note`, :func:`disagreement_note` and, given the headline held-out
+    ``predictions`` and the ``target``, :func:`prediction_range_note`), or None."""
+    notes = [weak_axis_note(metrics), disagreement_note(metrics)]
+    if predictions is not None and target is not None:
+        notes.append(prediction_range_note(metrics, predictions, target, unit))
+    return " ".join(n for n in notes if n) or None
+
+
+BEYOND = 0.25
+"""A held-out prediction more than this share of the observed range beyond it is noted."""
+
+
+def prediction_range_note(metrics: AxisMetrics, predictions: np.ndarray, target: np.ndarray,
+                          unit: str = "") -> str | None:
+    """One sentence when the headline held-out predictions of a graded axis run far beyond the
+    values observed (more than :data:`BEYOND` of their range past either end), the mark of an
+    axis fitting noise; None otherwise and for a ±1 target."""
+    predictions, target = np.asarray(predictions, float), np.asarray(target, float)
+    if metrics.classifies or len(target) < 2 or not np.ptp(target):
+        return None
+    low, high, spread = float(target.min()), float(target.max()), float(np.ptp(target))
+    p_low, p_high = float(predictions.min()), float(predictions.max())
+    if p_low >= low - BEYOND * spread and p_high <= high + BEYOND * spread:
+        return None
+    name, _ = metrics.headline_value()
+    unit = f" {unit}" if unit else ""
+    return (f"The {name} predictions run from {p_low:.3g} to {p_high:.3g}{unit}, against "
+            f"{low:.3g} to {high:.3g}{unit} observed: held-out walkers are predicted far outside "
+            "anything seen, a sign that the axis fits noise (fewer eigenwalkers may help).")

@@ -125,7 +125,7 @@ def _print_axes(analysis) -> None:
         print(f"{result.axis.name:<14} {m.n_walkers:7d}  {m.r2:12.3f}  {cells[0]:<32} "
               + " ".join(f"{c:<16}" for c in cells[1:]) + f" {ceiling:>7}   {m.p_text()}"
               + ("   NOT SIGNIFICANT" if weak else ""))
-        if note := axis_notes(m):
+        if note := axis_notes(m, result.fit.predictions, result.target, result.axis.unit):
             notes.append(f"  {result.axis.name}: {note}")
     column = analysis.options.get("groups")
     print(f"({name}: each walker predicted from "

@@ -70,7 +70,7 @@ def summary(a: Analysis) -> str:
                      *([_cv_text(m, "walker", "fixed")] if grouped else []), ceiling, ratio,
                      "–" if r.axis.pattern is None else num(r.axis.pattern.cosine, 2),
                      e(m.p_text())])
-        if note := axis_notes(m):
+        if note := axis_notes(m, r.fit.predictions, r.target, r.axis.unit):
             notes.append(f"<li><b>{e(r.axis.name)}</b>: {e(note)}</li>")
     header = ["axis", "kind", "walkers", "in-sample R²", name,
               "space refitted",

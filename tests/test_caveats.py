@@ -14,6 +14,7 @@ from analysis.caveats import (
     disagreement_note,
     largest_safe_k,
     overfitting_warning,
+    prediction_range_note,
     weak_axis_note,
 )
 from analysis.cli import main
@@ -161,3 +162,22 @@ def test_leading_changes_rank_by_walker_sd():
     assert leading_changes(description, -1.0, n=1) == "at -3 SD: Sway 20.0 mm (mean 25.0; " \
                                                        "-2.5 walker SD)"
     assert leading_changes(description, 0.0) == "" and leading_changes({}, 1.0) == ""
+
+
+def test_predictions_far_outside_the_observed_values_are_noted():
+    weight = _metrics(0.3, 0.7)
+    target = np.array([55.0, 60.0, 70.0, 90.0])
+    note = prediction_range_note(weight, np.array([8.0, 60.0, 70.0, 118.0]), target, "kg")
+    assert note == ("The leave-one-subject-out predictions run from 8 to 118 kg, against 55 to 90 "
+                    "kg observed: held-out walkers are predicted far outside anything seen, a sign "
+                    "that the axis fits noise (fewer eigenwalkers may help).")
+    # within a quarter of the range (35 kg) past either end: nothing to say
+    assert prediction_range_note(weight, np.array([47.0, 98.0]), target, "kg") is None
+    assert prediction_range_note(_metrics(0.6, 0.2, accuracy=True), np.array([-9.0, 9.0]),
+                                 np.array([-1.0, 1.0])) is None
+
+
+def test_the_cli_notes_wild_predictions(analysed):
+    _, printed = analysed
+    notes = [line for line in printed.splitlines() if line.startswith("  ")]
+    assert any("predictions run from" in line and "observed" in line for line in notes)
