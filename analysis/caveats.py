@@ -123,9 +123,10 @@ def weak_axis_note(metrics: AxisMetrics) -> str | None:
 def axis_notes(metrics: AxisMetrics, predictions: np.ndarray | None = None,
                target: np.ndarray | None = None, unit: str = "") -> str | None:
     """Everything a reader must know about one axis's figures in one paragraph
-    (:func:`weak_axis_note`, :func:`disagreement_note` and, given the headline held-out
-    ``predictions`` and the ``target``, :func:`prediction_range_note`), or None."""
-    notes = [weak_axis_note(metrics), disagreement_note(metrics)]
+    (:func:`weak_axis_note`, :func:`disagreement_note`, :func:`unstable_note` and, given the
+    headline held-out ``predictions`` and the ``target``, :func:`prediction_range_note`), or
+    None."""
+    notes = [weak_axis_note(metrics), disagreement_note(metrics), unstable_note(metrics)]
     if predictions is not None and target is not None:
         notes.append(prediction_range_note(metrics, predictions, target, unit))
     return " ".join(n for n in notes if n) or None
@@ -152,3 +153,24 @@ def prediction_range_note(metrics: AxisMetrics, predictions: np.ndarray, target:
     return (f"The {name} predictions run from {p_low:.3g} to {p_high:.3g}{unit}, against "
             f"{low:.3g} to {high:.3g}{unit} observed: held-out walkers are predicted far outside "
             "anything seen, a sign that the axis fits noise (fewer eigenwalkers may help).")
+
+
+UNSTABLE = 0.3
+"""Fixed- and refitted-space headline figures further apart than this (r, or accuracy as a share)
+are noted."""
+
+
+def unstable_note(metrics: AxisMetrics) -> str | None:
+    """One sentence when the headline figure in the space of all walkers and the one with the space
+    refitted are further apart than :data:`UNSTABLE`; None otherwise."""
+    fixed = metrics.headline
+    if fixed is None:
+        return None
+    refitted = metrics.cross_validation(fixed.by, "refitted")
+    if refitted is None or fixed.value is None or refitted.value is None:
+        return None
+    if abs(fixed.value - refitted.value) <= UNSTABLE:
+        return None
+    return (f"The {fixed.name} figure is {fixed.text()} in the space of all walkers but "
+            f"{refitted.text()} with the space refitted: the axis depends on which walkers shape "
+            "the eigenwalkers, and neither figure is stable.")

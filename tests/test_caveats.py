@@ -15,6 +15,7 @@ from analysis.caveats import (
     largest_safe_k,
     overfitting_warning,
     prediction_range_note,
+    unstable_note,
     weak_axis_note,
 )
 from analysis.cli import main
@@ -181,3 +182,16 @@ def test_the_cli_notes_wild_predictions(analysed):
     _, printed = analysed
     notes = [line for line in printed.splitlines() if line.startswith("  ")]
     assert any("predictions run from" in line and "observed" in line for line in notes)
+
+
+def test_fixed_and_refitted_far_apart_are_noted():
+    folds = (CrossValidation("group", "subject", "fixed", 8, -0.02, -0.3),
+             CrossValidation("group", "subject", "refitted", 8, 0.82, 0.4))
+    nervous = AxisMetrics(n_walkers=30, validation=folds, groups="subject")
+    assert unstable_note(nervous) == (
+        "The leave-one-subject-out figure is r = -0.02 in the space of all walkers but r = +0.82 "
+        "with the space refitted: the axis depends on which walkers shape the eigenwalkers, and "
+        "neither figure is stable.")
+    close = AxisMetrics(validation=(folds[0], CrossValidation("group", "subject", "refitted", 8,
+                                                              0.2, 0.0)))
+    assert unstable_note(close) is None
