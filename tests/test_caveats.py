@@ -78,7 +78,7 @@ def test_few_subjects_are_warned_about_in_the_cli_and_the_report(analysed):
     assert ("WARNING: Likely overfitting: 15 eigenwalkers are many against 30 walkers (the rule: "
             "k ≤ n/3 = 10) and 8 independent subjects") in printed
     report = (out / "report.html").read_text(encoding="utf-8")
-    assert report.index("Likely overfitting") < report.index("1. The data")
+    assert report.index("Likely overfitting") < report.index("1. Axes")
     assert report.count("Likely overfitting") == 2  # at the top and above the axes' table
     # the in-sample R² is labelled as such, beside the headline figure, in both
     header = next(line for line in printed.splitlines() if line.startswith("axis "))
