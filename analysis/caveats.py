@@ -65,7 +65,7 @@ def overfitting_warning(n_components: int, n_walkers: int, n_groups: int | None 
                        f"= {n_groups - 2})")
     return (f"Likely overfitting: {n_components} eigenwalkers are many against "
             + " and ".join(against)
-            + ". The in-sample R² is then close to 1 on any axis and says nothing, and the "
+            + ". The in-sample R² is then close to 1 whatever the target and says nothing, and the "
             "cross-validated figures swing with k. Analyse again with a smaller --components "
             f"(at most {safe} by this rule) and read the k-sensitivity figure "
             "(k_sensitivity.png, k_sensitivity.csv) before quoting a figure.")
