@@ -47,7 +47,14 @@ from experiment.formats.session import SESSION_GLOB
 from stimuli.walkerset import WalkerSet, read_walker_set
 
 from .design import check_against_schedule, design_warnings
-from .sessionfile import DEFAULT_BUTTONS, RatingsError, TornLine, file_facts, read_session
+from .sessionfile import (
+    DEFAULT_BUTTONS,
+    RatingsError,
+    TornLine,
+    file_facts,
+    iter_sessions,
+    read_session,
+)
 from .sidecars import Sidecar, check_session, check_walker_set, read_sidecar, study_buttons
 
 __all__ = ["DEFAULT_BUTTONS", "RatingData", "RatingsError", "TornLine", "axis_name", "mean_ratings",
@@ -156,8 +163,7 @@ class _File:
     facts: dict  # observer, session, task, viewpoint_deg, scale (None while unknown)
 
 
-def _read_file(path: Path, sidecar: Sidecar, ids: list[str], n_buttons: int) -> _File:
-    frame = read_session(path, ids, n_buttons=n_buttons)
+def _read_file(path: Path, sidecar: Sidecar, frame: pd.DataFrame) -> _File:
     facts = file_facts(path)
     facts["scale"] = None if frame.empty else frame["scale"].iloc[0]
     check_session(sidecar, frame, facts)
@@ -322,9 +328,10 @@ def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,
         walker_set = walker_set if walker_set is not None else read_walker_set(walker_set_dir)
         current = walker_set_facts(walker_set, walker_set_dir)
     files = []
+    frames = iter_sessions(paths, ids, n_buttons=n_buttons)  # all checked at once, in order
     for path, sidecar in zip(paths, sidecars):
         check_walker_set(sidecar, current, walker_set_dir)
-        files.append(_read_file(path, sidecar, ids, n_buttons))
+        files.append(_read_file(path, sidecar, next(frames)))
     _resolve_scales(files, schedule)
     _check_duplicates(files)
     frames = [f.frame.assign(platform=f.sidecar.platform) for f in files if not f.frame.empty]

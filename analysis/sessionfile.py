@@ -24,6 +24,12 @@ as usual (the session is then incomplete). In a file with a sidecar (one the exp
 unterminated last line is torn even when its cells look complete: the cut may fall inside its last
 cell. Without a sidecar, an unterminated last line that passes every check (a file saved without a
 final line end) is an ordinary row. Any other malformed line is an error.
+
+**Many files at once.** :func:`iter_sessions` reads a study's files: each file's text is split into
+rows by the csv module, the rows of all files are put together, and each check runs once over all of
+them, column by column (an online study's 3,000 files are read in seconds, not minutes). Every file
+keeps the first problem the checks find in it, in the order above, at its first bad row, so its
+message is the one :func:`read_session` (the same checks on one file) gives.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from __future__ import annotations
 import csv
 import io
 import logging
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -84,54 +90,357 @@ def file_facts(path: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------------------------
-def _first_bad(path: Path, column: str, bad: np.ndarray, cells: pd.Series, problem) -> None:
-    """Raise for the first True of ``bad``; ``problem`` makes the message from the cell's text."""
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise RatingsError(path, problem(cells.iloc[i]), line=i + 2, column=column)
+CHUNK_ROWS = 50_000
+"""Rows checked together at most (the files of a study are read in chunks, so memory stays bounded)."""
 
 
-def _numbers(path: Path, table: pd.DataFrame, column: str, *, integer: bool = False,
-             low: float | None = None, high: float | None = None, empty_ok: bool = True
-             ) -> pd.Series:
-    cells = table[column]
-    values = pd.to_numeric(cells.where(cells != EMPTY), errors="coerce").astype(float)
-    empty = (cells == EMPTY).to_numpy()
-    kind = "a whole number" if integer else "a number"
-    _first_bad(path, column, empty & (not empty_ok), cells, lambda c: f"empty cell; expected {kind}")
-    bad = (~empty & ~np.isfinite(values.to_numpy()))
-    _first_bad(path, column, bad, cells, lambda c: f"{c!r} is not {kind}")
-    finite = values.to_numpy()
-    if integer:
-        _first_bad(path, column, ~empty & (finite != np.round(finite)), cells,
-                   lambda c: f"{c!r} is not a whole number")
-    if low is not None or high is not None:
-        lo = -np.inf if low is None else low
-        hi = np.inf if high is None else high
-        rng = f"[{'-inf' if low is None else f'{low:g}'}, {'inf' if high is None else f'{high:g}'}]"
-        _first_bad(path, column, ~empty & ((finite < lo) | (finite > hi)), cells,
-                   lambda c: f"{c} is outside the allowed range {rng}")
-    return values
+@dataclass(frozen=True)
+class _Rows:
+    """One session file's rows as text, before their cells are checked."""
+
+    path: Path
+    name: SessionName
+    rows: list[list[str]]
+    """The trials' rows (the header left out), each with the header's number of cells."""
+    unterminated: bool
+    """The last of ``rows`` had no line end: if its cells fail a check, it is a torn line."""
+    torn: TornLine | None
+    """The unterminated last line, already left out (wrong number of cells, or a sidecar)."""
 
 
-def _constant(path: Path, table: pd.DataFrame, column: str) -> str:
-    cells = table[column]
-    first = cells.iloc[0]
-    _first_bad(path, column, (cells != first).to_numpy(), cells,
-               lambda c: f"{c!r} differs from {first!r} on line 2; a session has one {column}")
-    return first
+def _read_rows(path: Path) -> _Rows:
+    """A session file's rows, its name, header, number of cells and last line checked.
+
+    Raises
+    ------
+    RatingsError
+    """
+    name = SessionName.parse(path.name)
+    if name is None:
+        raise RatingsError(path, f"the file name does not follow {SESSION_NAME_HELP}")
+    try:
+        with open_text(path) as handle:
+            body, tail = split_last_line(handle.read())
+        rows = list(csv.reader(io.StringIO(body)))
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise RatingsError(path, f"cannot be read as a CSV file ({err})") from err
+    if not rows:
+        raise RatingsError(path, "the file is empty; expected a header line", line=1)
+    header = [h.strip() for h in rows[0]]
+    for i, column in enumerate(REQUIRED_COLUMNS):
+        if column not in header:
+            raise RatingsError(path, "missing required column; the header must start with "
+                                     f"{', '.join(REQUIRED_COLUMNS)}", line=1, column=column)
+        if header[i] != column:
+            raise RatingsError(path, f"column {i + 1} is {header[i]!r}; the header must start with "
+                                     f"{', '.join(REQUIRED_COLUMNS)}", line=1, column=column)
+    torn, unterminated = None, False
+    if tail is not None:
+        try:
+            cells = next(csv.reader(io.StringIO(tail)), [])
+        except csv.Error:
+            cells = []
+        if sidecar_path(path).exists():
+            # The experiment (which writes the sidecar) ends every row with its line end in one
+            # write, so a row without one was cut short, even if its cells look complete.
+            torn = TornLine(len(rows) + 1, f"{len(cells)} of {len(header)} cells")
+        elif len(cells) == len(header):
+            rows.append(cells)
+            unterminated = True
+        else:
+            torn = TornLine(len(rows) + 1, f"{len(cells)} of {len(header)} cells")
+    for offset, row in enumerate(rows[1:]):
+        if len(row) != len(header):
+            raise RatingsError(path, f"has {len(row)} cells, the header has {len(header)}",
+                               line=offset + 2)
+    return _Rows(path, name, rows[1:], unterminated, torn)
 
 
-def _check_iso_time(path: Path, cells: pd.Series) -> None:
-    text = cells.iloc[0]
+class _Problems:
+    """The first problem of each of many files whose rows are checked together.
+
+    The rows of all files are numbered together (``i``); a file that has a problem keeps it, and
+    later checks pass it by.
+    """
+
+    def __init__(self, files: Sequence[_Rows]):
+        counts = np.array([len(f.rows) for f in files], dtype=int)
+        self.files = files
+        self.start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+        self.of_row = np.repeat(np.arange(len(files)), counts)
+        self.errors: list[RatingsError | None] = [None] * len(files)
+        self.failed = np.zeros(len(files), dtype=bool)
+
+    def ok(self) -> list[int]:
+        """The files without a problem so far."""
+        return np.flatnonzero(~self.failed).tolist()
+
+    def fail(self, f: int, problem: str, *, line: int | None = None,
+             column: str | None = None) -> None:
+        """File ``f`` has ``problem``."""
+        self.errors[f] = RatingsError(self.files[f].path, problem, line=line, column=column)
+        self.failed[f] = True
+
+    def rows(self, bad: np.ndarray, column: str, problem: Callable[[int], str]) -> None:
+        """Each file without a problem yet that has a True in ``bad`` (one a row) fails at its first
+        one; ``problem(i)`` says what is wrong with row ``i``."""
+        hits = np.flatnonzero(np.asarray(bad, dtype=bool))
+        if not hits.size:
+            return
+        hits = hits[~self.failed[self.of_row[hits]]]
+        files, first = np.unique(self.of_row[hits], return_index=True)
+        for f, i in zip(files.tolist(), hits[first].tolist()):
+            self.fail(f, problem(i), line=i - int(self.start[f]) + 2, column=column)
+
+
+def _checked(files: Sequence[_Rows], known: set[str], n_buttons: int
+             ) -> list[pd.DataFrame | RatingsError]:
+    """The typed trial table of each file, or its first problem; every check runs once over the
+    rows of all files (each file with at least one row)."""
+    problems = _Problems(files)
+    start, of_row = problems.start, problems.of_row
+    columns = list(zip(*(row for f in files for row in f.rows)))
+    text = {c: np.array([cell.strip() for cell in columns[k]], dtype=object)
+            for k, c in enumerate(REQUIRED_COLUMNS)}
+    series: dict[str, pd.Series] = {}
+
+    def cells(column: str) -> pd.Series:
+        if column not in series:
+            series[column] = pd.Series(text[column], dtype=str)
+        return series[column]
+
+    def constant(column: str) -> np.ndarray:
+        """Each file's value of ``column``, which must be the same on all its rows."""
+        values, first = text[column], text[column][start]
+        problems.rows(values != first[of_row], column,
+                      lambda i: f"{values[i]!r} differs from {first[of_row[i]]!r} on line 2; a "
+                                f"session has one {column}")
+        return first
+
+    def numbers(column: str, *, integer: bool = False, low: float | None = None,
+                high: float | None = None, empty_ok: bool = True) -> np.ndarray:
+        raw = cells(column)
+        values = pd.to_numeric(raw.where(raw != EMPTY), errors="coerce").astype(float).to_numpy()
+        empty = (raw == EMPTY).to_numpy()
+        kind = "a whole number" if integer else "a number"
+        shown = text[column]
+        problems.rows(empty & (not empty_ok), column, lambda i: f"empty cell; expected {kind}")
+        problems.rows(~empty & ~np.isfinite(values), column,
+                      lambda i: f"{shown[i]!r} is not {kind}")
+        if integer:
+            problems.rows(~empty & (values != np.round(values)), column,
+                          lambda i: f"{shown[i]!r} is not a whole number")
+        if low is not None or high is not None:
+            lo = -np.inf if low is None else low
+            hi = np.inf if high is None else high
+            rng = (f"[{'-inf' if low is None else f'{low:g}'}, "
+                   f"{'inf' if high is None else f'{high:g}'}]")
+            problems.rows(~empty & ((values < lo) | (values > hi)), column,
+                          lambda i: f"{shown[i]} is outside the allowed range {rng}")
+        return values
+
+    # Types and ranges, column by column in file order.
+    observer = constant("observer")
+    for f in problems.ok():
+        if not BIDS_LABEL_PATTERN.match(observer[f]):
+            problems.fail(f, f"invalid observer id {observer[f]!r}: letters and digits only",
+                          line=2, column="observer")
+    scale = constant("scale")
+    poles = {}
+    for f in problems.ok():
+        try:
+            poles[f] = parse_scale(scale[f])
+        except ValueError as err:
+            problems.fail(f, str(err), line=2, column="scale")
+    session = numbers("session", integer=True, low=1, empty_ok=False)
+    constant("session")
+    viewpoint = numbers("viewpoint_deg", integer=True, low=0, high=359, empty_ok=False)
+    constant("viewpoint_deg")
+    trial = numbers("trial", integer=True, low=1, empty_ok=False)
+    rating = numbers("rating", integer=True, low=1, high=n_buttons)
+    rt = numbers("rt_s", low=0)
+    labels = {}
+    for column in ("left_label", "right_label"):
+        labels[column] = constant(column)
+        for f in problems.ok():
+            if labels[column][f] not in (poles[f].first, poles[f].second):
+                problems.fail(f, f"{labels[column][f]!r} is not a pole of the scale "
+                                 f"{scale[f]!r}", line=2, column=column)
+    for f in problems.ok():
+        if labels["left_label"][f] == labels["right_label"][f]:
+            problems.fail(f, "the left and right labels are the same pole", line=2,
+                          column="right_label")
+    onset = numbers("stim_onset_s")
+    duration = numbers("stim_duration_s", low=0)
+    n_frames = numbers("n_frames", integer=True, low=0)
+    n_dropped = numbers("n_dropped", integer=True, low=0)
+    seed = numbers("seed", integer=True)
+    flags = cells("simulated").str.lower()
+    problems.rows(~flags.isin([TRUE, FALSE]).to_numpy(), "simulated",
+                  lambda i: f"{text['simulated'][i]!r} is not {TRUE!r} or {FALSE!r}")
+    started = constant("started_at")
+    for f in problems.ok():
+        problem = _iso_time_problem(started[f])
+        if problem:
+            problems.fail(f, problem, line=2, column="started_at")
+
+    # The file name and the contents must agree.
+    for f in problems.ok():
+        name = files[f].name
+        facts = {"observer": (name.observer, observer[f]),
+                 "session": (name.session, int(session[start[f]])),
+                 "viewpoint_deg": (name.viewpoint_deg, int(viewpoint[start[f]])),
+                 "scale": (name.task, poles[f].task_label)}
+        for column, (from_name, from_rows) in facts.items():
+            if from_name != from_rows:
+                what = "task label" if column == "scale" else column
+                problems.fail(f, f"the file name says {what} {from_name!r} but the rows hold "
+                                 f"{from_rows!r}", line=2, column=column)
+                break
+
+    walkers = text["walker_id"]
+    problems.rows(~cells("walker_id").isin(known).to_numpy(), "walker_id",
+                  lambda i: f"unknown walker id {walkers[i]!r}; it is not in the walker set "
+                            f"({len(known)} walkers)")
+    for column, values in (("trial", trial), ("walker_id", walkers)):
+        repeated = pd.DataFrame({"file": of_row, "value": values}).duplicated().to_numpy()
+
+        def twice(i: int, column: str = column, values: np.ndarray = values) -> str:
+            a = int(start[of_row[i]])
+            first = int(np.argmax(values[a:i + 1] == values[i]))
+            return (f"{text[column][i]!r} appears twice in this session (first on line "
+                    f"{first + 2})")
+        problems.rows(repeated, column, twice)
+
+    keep = ~problems.failed[of_row]
+    counts = np.bincount(of_row[keep], minlength=len(files))
+    kept_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    sources = np.array([str(f.path) for f in files], dtype=object)
+
+    def strings(values: np.ndarray) -> pd.Series:
+        return pd.Series(values[keep], dtype=str)
+
+    table = pd.DataFrame({
+        "source": strings(sources[of_row]),
+        "line": (np.arange(len(of_row)) - start[of_row] + 2)[keep],
+        "observer": strings(text["observer"]), "scale": strings(text["scale"]),
+        "session": session[keep].astype(int), "viewpoint_deg": viewpoint[keep].astype(int),
+        "trial": trial[keep].astype(int), "walker_id": strings(walkers),
+        "rating": rating[keep], "rt_s": rt[keep],
+        "left_label": strings(text["left_label"]), "right_label": strings(text["right_label"]),
+        "stim_onset_s": onset[keep], "stim_duration_s": duration[keep],
+        "n_frames": n_frames[keep], "n_dropped": n_dropped[keep], "seed": seed[keep],
+        "simulated": (flags == TRUE).to_numpy()[keep],
+        "started_at": strings(text["started_at"]),
+        "software_version": strings(text["software_version"])})
+    out: list[pd.DataFrame | RatingsError] = []
+    for f in range(len(files)):
+        if problems.failed[f]:
+            out.append(problems.errors[f])
+        else:
+            a = int(kept_start[f])
+            out.append(table.iloc[a:a + int(counts[f])].reset_index(drop=True))
+    return out
+
+
+def _iso_time_problem(text: str) -> str | None:
+    """What is wrong with ``started_at``'s ``text`` (None if nothing)."""
     try:
         stamp = datetime.fromisoformat(text)
     except ValueError:
-        raise RatingsError(path, f"{text!r} is not an ISO 8601 time", line=2,
-                           column="started_at") from None
+        return f"{text!r} is not an ISO 8601 time"
     if stamp.tzinfo is None:
-        raise RatingsError(path, f"{text!r} has no time zone (e.g. +01:00 or Z)", line=2,
-                           column="started_at")
+        return f"{text!r} has no time zone (e.g. +01:00 or Z)"
+    return None
+
+
+def _checked_files(files: list[_Rows], known: set[str], n_buttons: int
+                   ) -> list[pd.DataFrame | RatingsError]:
+    """:func:`_checked` of files with rows; a file without rows gives its empty frame."""
+    with_rows = [k for k, f in enumerate(files) if f.rows]
+    checked = _checked([files[k] for k in with_rows], known, n_buttons) if with_rows else []
+    out: dict[int, pd.DataFrame | RatingsError] = dict(zip(with_rows, checked))
+    return [out[k] if k in out else _empty_session(f.path) for k, f in enumerate(files)]
+
+
+def _read_chunk(paths: list[Path], known: set[str], n_buttons: int
+                ) -> list[tuple[pd.DataFrame, TornLine | None] | RatingsError]:
+    """Each file's frame and torn line, or its first problem."""
+    results: list = [None] * len(paths)
+    files: dict[int, _Rows] = {}
+    for k, path in enumerate(paths):
+        try:
+            files[k] = _read_rows(path)
+        except RatingsError as err:
+            results[k] = err
+    order = list(files)
+    retry = []
+    for k, result in zip(order, _checked_files([files[k] for k in order], known, n_buttons)):
+        rows = files[k]
+        if isinstance(result, RatingsError) and rows.unterminated and \
+                result.line == len(rows.rows) + 1:
+            problem = f"{result.column}: {result.problem}" if result.column else result.problem
+            files[k] = _Rows(rows.path, rows.name, rows.rows[:-1], False,
+                             TornLine(result.line, problem))
+            retry.append(k)
+        else:
+            results[k] = result
+    for k, result in zip(retry, _checked_files([files[k] for k in retry], known, n_buttons)):
+        results[k] = result
+    for k, rows in files.items():
+        if not isinstance(results[k], RatingsError):
+            results[k] = (results[k], rows.torn)
+    return results
+
+
+def iter_sessions(paths: Iterable[Path | str], walker_ids: Iterable[str], *,
+                  n_buttons: int = DEFAULT_BUTTONS) -> Iterator[pd.DataFrame]:
+    """Read and check many session files at once (the checks run over the rows of many files
+    together, in chunks of about :data:`CHUNK_ROWS` rows).
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        ``*_beh.csv`` files.
+    walker_ids : iterable of str
+        The walker set's ids.
+    n_buttons : int
+        Number of rating buttons.
+
+    Yields
+    ------
+    DataFrame
+        Each file's trial table, in the order of ``paths``, as :func:`read_session` returns it.
+
+    Raises
+    ------
+    RatingsError
+        A malformed file's, when its turn comes (the files before it have been yielded), with the
+        message :func:`read_session` gives.
+    """
+    paths, known = [Path(p) for p in paths], set(walker_ids)
+    chunk: list[Path] = []
+    rows = 0
+    for k, path in enumerate(paths):
+        chunk.append(path)
+        # Sessions are small: size a chunk by its files' bytes (about 100 bytes a row).
+        try:
+            rows += path.stat().st_size // 100 + 1
+        except OSError:
+            rows += 1
+        if rows < CHUNK_ROWS and k + 1 < len(paths):
+            continue
+        for path_k, result in zip(chunk, _read_chunk(chunk, known, n_buttons)):
+            if isinstance(result, RatingsError):
+                raise result
+            frame, torn = result
+            if frame.empty:
+                logger.warning("%s holds no trials.", path_k)
+            if torn is not None:
+                logger.warning("%s: %s.", path_k, torn.describe())
+            frame.attrs["torn"] = torn
+            yield frame
+        chunk, rows = [], 0
 
 
 def read_session(path: Path | str, walker_ids: Iterable[str], *,
@@ -160,150 +469,12 @@ def read_session(path: Path | str, walker_ids: Iterable[str], *,
     ------
     RatingsError
     """
-    path = Path(path)
-    known = set(walker_ids)
-    if SessionName.parse(path.name) is None:
-        raise RatingsError(path, f"the file name does not follow {SESSION_NAME_HELP}")
-    try:
-        with open_text(path) as handle:
-            body, tail = split_last_line(handle.read())
-        rows = list(csv.reader(io.StringIO(body)))
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
-        raise RatingsError(path, f"cannot be read as a CSV file ({err})") from err
-    if not rows:
-        raise RatingsError(path, "the file is empty; expected a header line", line=1)
-    header = [h.strip() for h in rows[0]]
-    for i, column in enumerate(REQUIRED_COLUMNS):
-        if column not in header:
-            raise RatingsError(path, "missing required column; the header must start with "
-                                     f"{', '.join(REQUIRED_COLUMNS)}", line=1, column=column)
-        if header[i] != column:
-            raise RatingsError(path, f"column {i + 1} is {header[i]!r}; the header must start with "
-                                     f"{', '.join(REQUIRED_COLUMNS)}", line=1, column=column)
-    torn = None
-    if tail is not None:
-        try:
-            cells = next(csv.reader(io.StringIO(tail)), [])
-        except csv.Error:
-            cells = []
-        if sidecar_path(path).exists():
-            # The experiment (which writes the sidecar) ends every row with its line end in one
-            # write, so a row without one was cut short, even if its cells look complete.
-            torn = TornLine(len(rows) + 1, f"{len(cells)} of {len(header)} cells")
-        elif len(cells) == len(header):
-            rows.append(cells)
-        else:
-            torn = TornLine(len(rows) + 1, f"{len(cells)} of {len(header)} cells")
-    for offset, row in enumerate(rows[1:]):
-        if len(row) != len(header):
-            raise RatingsError(path, f"has {len(row)} cells, the header has {len(header)}",
-                               line=offset + 2)
-    try:
-        frame = _checked_rows(path, rows[1:], known, n_buttons)
-    except RatingsError as err:
-        if tail is None or torn is not None or err.line != len(rows):
-            raise
-        torn = TornLine(err.line, f"{err.column}: {err.problem}" if err.column else err.problem)
-        frame = _checked_rows(path, rows[1:-1], known, n_buttons)
-    if torn is not None:
-        logger.warning("%s: %s.", path, torn.describe())
-    frame.attrs["torn"] = torn
-    return frame
-
-
-def _checked_rows(path: Path, rows: list[list[str]], known: set[str], n_buttons: int
-                  ) -> pd.DataFrame:
-    """The typed trial table of a file's rows (each with the header's number of cells)."""
-    name = SessionName.parse(path.name)
-    table = pd.DataFrame([[c.strip() for c in r[:len(REQUIRED_COLUMNS)]] for r in rows],
-                         columns=list(REQUIRED_COLUMNS), dtype=str)
-    out = pd.DataFrame({"source": pd.Series([str(path)] * len(table), dtype=str),
-                        "line": np.arange(2, len(table) + 2)})
-    if table.empty:
-        return _empty_session(path)
-
-    # Types and ranges, column by column in file order.
-    observer = _constant(path, table, "observer")
-    if not BIDS_LABEL_PATTERN.match(observer):
-        raise RatingsError(path, f"invalid observer id {observer!r}: letters and digits only",
-                           line=2, column="observer")
-    scale = _constant(path, table, "scale")
-    try:
-        poles = parse_scale(scale)
-    except ValueError as err:
-        raise RatingsError(path, str(err), line=2, column="scale") from None
-    session = _numbers(path, table, "session", integer=True, low=1, empty_ok=False)
-    _constant(path, table, "session")
-    viewpoint = _numbers(path, table, "viewpoint_deg", integer=True, low=0, high=359,
-                         empty_ok=False)
-    _constant(path, table, "viewpoint_deg")
-    trial = _numbers(path, table, "trial", integer=True, low=1, empty_ok=False)
-    rating = _numbers(path, table, "rating", integer=True, low=1, high=n_buttons)
-    rt = _numbers(path, table, "rt_s", low=0)
-    for column in ("left_label", "right_label"):
-        label = _constant(path, table, column)
-        if label not in (poles.first, poles.second):
-            raise RatingsError(path, f"{label!r} is not a pole of the scale {scale!r}", line=2,
-                               column=column)
-    if table["left_label"].iloc[0] == table["right_label"].iloc[0]:
-        raise RatingsError(path, "the left and right labels are the same pole", line=2,
-                           column="right_label")
-    onset = _numbers(path, table, "stim_onset_s")
-    duration = _numbers(path, table, "stim_duration_s", low=0)
-    n_frames = _numbers(path, table, "n_frames", integer=True, low=0)
-    n_dropped = _numbers(path, table, "n_dropped", integer=True, low=0)
-    seed = _numbers(path, table, "seed", integer=True)
-    flags = table["simulated"].str.lower()
-    _first_bad(path, "simulated", ~flags.isin([TRUE, FALSE]).to_numpy(), table["simulated"],
-               lambda c: f"{c!r} is not {TRUE!r} or {FALSE!r}")
-    _constant(path, table, "started_at")
-    _check_iso_time(path, table["started_at"])
-
-    # The file name and the contents must agree.
-    facts = {"observer": (name.observer, observer),
-             "session": (name.session, int(session.iloc[0])),
-             "viewpoint_deg": (name.viewpoint_deg, int(viewpoint.iloc[0])),
-             "scale": (name.task, poles.task_label)}
-    for column, (from_name, from_rows) in facts.items():
-        if from_name != from_rows:
-            what = "task label" if column == "scale" else column
-            raise RatingsError(path, f"the file name says {what} {from_name!r} but the rows hold "
-                                     f"{from_rows!r}", line=2, column=column)
-
-    walkers = table["walker_id"]
-    _first_bad(path, "walker_id", ~walkers.isin(known).to_numpy(), walkers,
-               lambda c: f"unknown walker id {c!r}; it is not in the walker set "
-                         f"({len(known)} walkers)")
-    for column, values in (("trial", trial), ("walker_id", walkers)):
-        repeated = values.duplicated().to_numpy()
-        if repeated.any():
-            i = int(np.argmax(repeated))
-            first = int(np.argmax((values == values.iloc[i]).to_numpy()))
-            raise RatingsError(path, f"{table[column].iloc[i]!r} appears twice in this session "
-                                     f"(first on line {first + 2})", line=i + 2, column=column)
-
-    out["observer"] = observer
-    out["scale"] = scale
-    out["session"] = session.astype(int)
-    out["viewpoint_deg"] = viewpoint.astype(int)
-    out["trial"] = trial.astype(int)
-    out["walker_id"] = walkers
-    out["rating"] = rating
-    out["rt_s"] = rt
-    out["left_label"] = table["left_label"]
-    out["right_label"] = table["right_label"]
-    out["stim_onset_s"], out["stim_duration_s"] = onset, duration
-    out["n_frames"], out["n_dropped"], out["seed"] = n_frames, n_dropped, seed
-    out["simulated"] = (flags == TRUE).to_numpy()
-    out["started_at"] = table["started_at"]
-    out["software_version"] = table["software_version"]
-    return out
+    return next(iter_sessions([path], walker_ids, n_buttons=n_buttons))
 
 
 def _empty_session(path: Path) -> pd.DataFrame:
     """A session file with a header and no trials: facts from its name (the scale is resolved by
     :func:`analysis.ratings.read_ratings`, from the sidecar or the other sessions)."""
-    logger.warning("%s holds no trials.", path)
     frame = pd.DataFrame({c: pd.Series(dtype=float) for c in ("source", "line", *REQUIRED_COLUMNS)})
     frame.attrs.update(file_facts(path))
     return frame
