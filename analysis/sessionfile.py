@@ -320,12 +320,15 @@ def _checked(files: Sequence[_Rows], known: set[str], n_buttons: int
     def strings(values: np.ndarray) -> pd.Series:
         return pd.Series(values[keep], dtype=str)
 
+    with np.errstate(invalid="ignore"):  # a whole number beyond int64 wraps, as pandas' astype
+        whole = {c: v[keep].astype(int) for c, v in (("session", session),
+                                                    ("viewpoint_deg", viewpoint),
+                                                    ("trial", trial))}
     table = pd.DataFrame({
         "source": strings(sources[of_row]),
         "line": (np.arange(len(of_row)) - start[of_row] + 2)[keep],
         "observer": strings(text["observer"]), "scale": strings(text["scale"]),
-        "session": session[keep].astype(int), "viewpoint_deg": viewpoint[keep].astype(int),
-        "trial": trial[keep].astype(int), "walker_id": strings(walkers),
+        **whole, "walker_id": strings(walkers),
         "rating": rating[keep], "rt_s": rt[keep],
         "left_label": strings(text["left_label"]), "right_label": strings(text["right_label"]),
         "stim_onset_s": onset[keep], "stim_duration_s": duration[keep],
