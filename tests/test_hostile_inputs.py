@@ -33,6 +33,7 @@ import pytest
 from analysis.cli import main as analysis_main
 from experiment.cli import main as experiment_main
 from stimuli.cli import main as stimuli_main
+from stimuli.files import partial_name
 from stimuli.testing import example_coefficients, example_walker_set
 from stimuli.vector import make_vector, write_walker_vector
 from stimuli.walkerset import write_walker_set
@@ -307,6 +308,9 @@ CASES = [
     # --- render
     Case("render-duration-negative", [*RENDER, "--out", "w.gif", "--duration", "-1"],
          ["--duration must be a positive number of seconds, got -1"]),
+    Case("render-duration-huge", [*RENDER, "--out", "w.gif", "--duration", "1e9"],
+         ["--duration would make 25,000,000,000 frames of 400×400 pixels, 12,000,000.0 GB; the "
+          "frames of a picture are made in memory, at most 2 GB"]),  # was a MemoryError
     Case("render-time-nan", [*RENDER, "--out", "w.png", "--time", "nan"],
          ["--time must be a finite number"]),
     Case("render-fps-zero", [*RENDER, "--out", "w.gif", "--fps", "0"], ["--fps"]),
@@ -391,6 +395,9 @@ CASES = [
     # --- experiment schedule
     Case("schedule-no-observers", [*SCHEDULE[:3], "0", *SCHEDULE[4:], "--out", "s.csv"],
          ["argument --observers"]),
+    Case("schedule-too-many-observers", [*SCHEDULE[:3], "100000000", *SCHEDULE[4:], "--out",
+                                          "s.csv"],  # ran for minutes, writing nothing
+         ["argument --observers: expected a whole number from 1 to 100000, got 100000000"]),
     Case("schedule-one-pole", [*SCHEDULE[:5], "happy", "--out", "s.csv"], ["happy"]),
     Case("schedule-same-poles", [*SCHEDULE[:5], "happy:happy", "--out", "s.csv"], ["happy"]),
     Case("schedule-exists", [*SCHEDULE, "--out", "schedule.csv"],
@@ -535,6 +542,12 @@ ACCEPTED = [
          ["no viewpoint model of happy:sad: "], all_ratings("3")),
     Case("analysis-no-complete-session-yet", ANALYSE,
          ["no axis happy: no session of happy:sad is complete yet"], only_incomplete_sessions),
+    # A run killed while it created a session file leaves its temporary file; the analysis and
+    # the export refused the whole study over it ('the file name does not follow …').
+    Case("analysis-temporary-of-a-killed-run", ANALYSE, [],
+         write_file(str(partial_name(Path(SESSION))), "observer,scale\n")),
+    Case("bids-temporary-of-a-killed-run", ["experiment", "export-bids", "data", "--out", "bids"],
+         [], write_file(str(partial_name(Path(SESSION))), "observer,scale\n")),
     Case("lab-attributes-cover-more-walkers", [*IMPORT, "--attributes", "attributes.csv"],
          ["attributes.csv: 1 of 2 rows matched walkers of the set (1 for other walkers: "
           "99_01)"],

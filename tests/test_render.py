@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import imageio.v3 as iio
 import numpy as np
 import pytest
 from scipy import ndimage
 
+from stimuli.checks import ParameterError
 from stimuli.render import (
     Panel,
     default_times,
@@ -20,6 +23,9 @@ from stimuli.testing import example_coefficients
 from stimuli.vector import make_vector
 
 WALKER = make_vector(example_coefficients(), 0.95)
+HAS_FFMPEG = importlib.util.find_spec("imageio_ffmpeg") is not None
+needs_ffmpeg = pytest.mark.skipif(not HAS_FFMPEG, reason="MP4 needs the [mp4] extra "
+                                                         "(imageio-ffmpeg), not installed")
 
 
 def _blobs(image: np.ndarray) -> int:
@@ -70,6 +76,7 @@ def test_gif_is_a_seamless_two_cycle_loop(tmp_path):
     assert expected[-1] + step == pytest.approx(2 / 0.95)
 
 
+@needs_ffmpeg
 def test_mp4_is_readable(tmp_path):
     path = render_walker(WALKER, tmp_path / "w.mp4", times=np.arange(10) / 25, panel_px=160)
     frames = list(iio.imiter(path))
@@ -89,7 +96,8 @@ def test_refusals(tmp_path):
     with pytest.raises(FileExistsError, match="exists; choose a new file name"):
         render_walker(WALKER, path)
     render_walker(WALKER, path, overwrite=True)
-    with pytest.raises(ValueError, match=r"'path suffix'.*'.png', '.gif' and '.mp4', but got '.jpg'"):
+    with pytest.raises(ValueError, match=r"'path suffix'.*'.png', '.gif', '.mp4', '.svg' and "
+                                         r"'.pdf', but got '.jpg'"):
         render_walker(WALKER, tmp_path / "w.jpg")
     with pytest.raises(ValueError, match="'style'.*but got 'dots'"):
         render_walker(WALKER, tmp_path / "x.png", style="dots")
@@ -101,6 +109,11 @@ def test_refusals(tmp_path):
         render_panels([Panel(np.zeros(3))], tmp_path / "z.png")
     with pytest.raises(ValueError, match="2 row labels for 1 walkers"):
         render_grid([WALKER], tmp_path / "z.png", row_labels=["a", "b"])
+    # Frames that would not fit in memory are refused before any is made (a MemoryError before).
+    with pytest.raises(ParameterError, match=r"^The 'times' parameter would make 2,000 frames of "
+                                             r"1200×400 pixels, 2.9 GB; .* at most 2 GB"):
+        render_panels([Panel(WALKER)] * 3, tmp_path / "z.gif", times=np.zeros(2000), panel_px=400)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.png"]
 
 
 @pytest.mark.parametrize("fps", [15, 25, 30, 50, 7.3])
@@ -134,7 +147,8 @@ def test_render_refuses_what_cannot_be_drawn(tmp_path):
     with pytest.raises(ValueError, match=r"'fps' parameter. Allowed range is \[1, 50\], but "
                                          r"got 60"):
         render_walker(WALKER, tmp_path / "fast.gif", fps=60)
-    render_walker(WALKER, tmp_path / "fast.mp4", fps=60, times=np.arange(4) / 60, panel_px=64)
+    if HAS_FFMPEG:  # an MP4 may be faster than a GIF
+        render_walker(WALKER, tmp_path / "fast.mp4", fps=60, times=np.arange(4) / 60, panel_px=64)
     for times in (np.array([]), np.array([0.0, np.nan])):
         with pytest.raises(ValueError, match="'times' parameter must be one or more finite "
                                              "times"):
