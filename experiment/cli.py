@@ -308,8 +308,10 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "write each session as the lab does: a session CSV and its JSON sidecar under "
                     "DATA_DIR/sub-<observer>/, with platform 'online' and the observer's screen as "
                     "measured. The results are checked against the export's schedule, walker set "
-                    "and settings (give the same --schedule, --walkers and --settings). A session "
-                    "file that exists is never overwritten.")
+                    "and settings (give the same --schedule, --walkers and --settings). Import "
+                    "again as results pile up: a session imported before is skipped, one that "
+                    "has more trials now is continued (appended, as run resumes), one that "
+                    "differs is refused; a session file is never overwritten.")
     imp.add_argument("results", nargs="+", metavar="RESULTS",
                      help="JATOS result data (.txt), a JATOS results archive (.zip/.jrzip), or a "
                           "downloaded .csv")

@@ -487,12 +487,108 @@ def test_import_of_a_partial_session_keeps_its_trials(study, tmp_path, capsys):
     rows = read_rows(next((tmp_path / "data" / "sub-01").glob("*_beh.csv")))
     assert [r["rating"] for r in rows] == ["1", "2", "3"]
     assert rows[0]["seed"] == str(study["document"]["sessions"][0]["seed"])
-    # the same results again: the session file exists and is never overwritten
-    before = {p: p.read_bytes() for p in (tmp_path / "data").rglob("*") if p.is_file()}
-    assert _import(study, [results], tmp_path / "data") == 1
+
+
+def _files(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*")
+            if p.is_file() and p.suffix != ".lock"}
+
+
+def _two_sittings(study, n_first, n):
+    """n trials of observer 01 session 1, the first n_first in sitting 1, the others after a
+    reload (sitting 2)."""
+    records = _fake_results(study, n=n)
+    second = {**records[0], "sitting": 2, "first_trial": n_first + 1,
+              "started_at": "2026-01-02T10:30:00+01:00", "refresh_hz": 59.94}
+    for record in records[1 + n_first:]:
+        record["sitting"] = 2
+    return [*records[:1 + n_first], second, *records[1 + n_first:]]
+
+
+def test_importing_the_same_results_again_skips_them(study, tmp_path, capsys):
+    """JATOS exports pile up: the sessions imported before are skipped, new ones imported."""
+    data = tmp_path / "data"
+    first = _write_lines(tmp_path / "r1.txt", _fake_results(study, n=3))
+    assert _import(study, [first], data) == 0
+    before = _files(data)
+    capsys.readouterr()
+    assert _import(study, [first], data) == 0
+    out = capsys.readouterr().out
+    assert ("observer 01 session 1: already imported (" in out
+            and "holds these 3 trials, the same sittings); skipped." in out)
+    assert "imported 0 session file(s)" in out
+    assert _files(data) == before
+    # the pile grows: the old export, and another observer's session, in one batch
+    other = _write_lines(tmp_path / "r2.txt", _fake_results(study, observer="02", n=2))
+    assert _import(study, [first, other], data) == 0
+    out = capsys.readouterr().out
+    assert "observer 01 session 1: already imported" in out
+    assert "observer 02 session 1: 2 of 8 trials in" in out
+    assert {k: v for k, v in _files(data).items() if k.parts[0] == "sub-01"} == before
+
+
+@pytest.mark.parametrize("n_first, n_sittings", [(3, 1), (3, 2)])
+def test_a_longer_session_continues_the_file_as_one_import_would_write_it(
+        study, tmp_path, capsys, n_first, n_sittings):
+    """Trials that arrived since the last import (in the same sitting, or after a reload) are
+    appended: the files end up byte for byte what one import of all the results writes."""
+    records = (_fake_results(study, n=6) if n_sittings == 1 else _two_sittings(study, n_first, 6))
+    partial = records[:1 + n_first]
+    data, once = tmp_path / "data", tmp_path / "once"
+    assert _import(study, [_write_lines(tmp_path / "early.txt", partial)], data) == 0
+    csv_path = next((data / "sub-01").glob("*_beh.csv"))
+    early = csv_path.read_bytes()
+    capsys.readouterr()
+    assert _import(study, [_write_lines(tmp_path / "late.txt", records)], data) == 0
+    out = capsys.readouterr().out
+    assert "observer 01 session 1: trials 4-6 added to the 3 imported before, now 6 of 8" in out
+    assert csv_path.read_bytes().startswith(early)  # the bytes written before stay
+    assert _import(study, [tmp_path / "late.txt"], once) == 0
+    assert _files(data) == _files(once)
+    sittings = json.loads(csv_path.with_suffix(".json").read_text())["sittings"]
+    assert [s["frame_timing"]["n_trials"] for s in sittings] == ([6] if n_sittings == 1 else [3, 3])
+    # and the early export after the late one: the file holds those trials and more
+    capsys.readouterr()
+    assert _import(study, [tmp_path / "early.txt"], data) == 0
+    assert "holds these 3 trials and 3 more, the same sittings); skipped." in \
+        capsys.readouterr().out
+    assert _files(data) == _files(once)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({(2, "rating"): 6}, "line 3: observer 01 session 1 was imported before, and trial 2 differs: "
+                         "rating '2' in the file, '6' in the results."),
+    ({(0, "refresh_hz"): 75.0}, "sidecar's 'sittings[0].display.refresh_hz' is 60.0 in the file "
+                                "but 75.0 from the results. A session"),
+])
+def test_an_imported_session_that_differs_is_refused(study, tmp_path, capsys, changes, message):
+    data = tmp_path / "data"
+    assert _import(study, [_write_lines(tmp_path / "a.txt", _fake_results(study, n=3))], data) == 0
+    before = _files(data)
+    capsys.readouterr()
+    other = _fake_results(study, observer="02", n=2)  # a new session in the same batch
+    changed = _write_lines(tmp_path / "b.txt", _fake_results(study, n=4, changes=changes) + other)
+    assert _import(study, [changed], data) == 1
     err = capsys.readouterr().err
-    assert "exists; a session file is never overwritten, so nothing was written" in err
-    assert before == {p: p.read_bytes() for p in (tmp_path / "data").rglob("*") if p.is_file()}
+    assert message in err and "Traceback" not in err
+    assert "A session file is never overwritten, so nothing was written" in err
+    assert _files(data) == before  # not even observer 02's session
+
+
+def test_a_lab_session_of_the_same_name_is_refused(study, tmp_path, capsys):
+    data = tmp_path / "data"
+    results = _write_lines(tmp_path / "a.txt", _fake_results(study, n=3))
+    assert _import(study, [results], data) == 0
+    json_path = next((data / "sub-01").glob("*_beh.json"))
+    document = json.loads(json_path.read_text())
+    del document["platform"]
+    json_path.write_text(json.dumps(document))
+    before = _files(data)
+    capsys.readouterr()
+    assert _import(study, [results], data) == 1
+    assert "is there as a lab session (written by run), not imported from the online study" in \
+        capsys.readouterr().err
+    assert _files(data) == before
 
 
 def test_import_reports_trials_after_a_missing_one(study, tmp_path, capsys):

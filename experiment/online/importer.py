@@ -20,10 +20,19 @@ For every (observer, session) in the results:
    are written; if trial k + 1 is missing from the results, the later ones are reported and not
    written (a session file holds its trials in order).
 
-Nothing is written until every session has been checked, and a session file that exists is never
-touched: its session is refused, with a note to import into a new ``--data-dir``. The observer's
-lock (:mod:`experiment.lock`) is held while its sessions are written, so an import never writes
-beside an ``experiment run`` of the same observer.
+Importing again (JATOS exports pile up, so labs import in batches): a session whose files exist is
+compared with what the results would write (:func:`compare_existing`). The same trials and the same
+sidecar facts (the walker set's folder and the settings file's name aside: where they were, not what
+they were) is skipped with a note; so is a file that already holds these trials and more. Results
+that continue the file (its rows and sittings exactly, then more trials) are appended as ``run``
+resumes a session: the rows after the file's last one, the sitting's frame-timing summary recorded
+again with its new trials, later sittings added; the bytes already written stay. Anything else (a
+trial, a sitting or a fact that differs, a lab session of the same name) is refused, naming the
+file and what differs: a session file is never overwritten.
+
+Nothing is written until every session has been checked. The observer's lock
+(:mod:`experiment.lock`) is held while its sessions are written, so an import never writes beside
+an ``experiment run`` of the same observer.
 """
 
 from __future__ import annotations
@@ -32,17 +41,31 @@ import json
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from stimuli.walkerset import WalkerSet
 
-from ..datafile import make_sidecar, open_session_file, planned_values
+from ..datafile import (
+    check_existing_rows,
+    check_no_lone_sidecar,
+    make_sidecar,
+    open_session_file,
+    planned_values,
+)
+from ..formats.cells import format_cell
 from ..formats.checksums import walker_set_facts
 from ..formats.frametiming import FrameTimingSummary
 from ..formats.schedule import ScheduleRow
-from ..formats.session import session_paths
-from ..formats.sidecar import Sitting, WalkerSetFacts
+from ..formats.session import SESSION_COLUMNS, SessionWriter, session_paths
+from ..formats.sidecar import (
+    SessionSidecar,
+    SidecarError,
+    Sitting,
+    WalkerSetFacts,
+    read_sidecar_document,
+    record_frame_timing,
+)
 from ..lock import lock_observer
 from ..plan import SessionPlan, plan_session
 from ..runner import RunError, observer_rows
@@ -284,68 +307,205 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
     if not any(s.trials for s in sessions.values()):
         raise OnlineImportError(f"No trial records in {', '.join(map(str, results))} "
                                 f"({n_records} records); nothing was written.")
-    for session in sessions.values():
-        session.check_against_plan()
-        csv_path, json_path = session_paths(data_dir, session.plan.row)
-        if csv_path.exists() or json_path.exists():
-            raise OnlineImportError(
-                f"{csv_path if csv_path.exists() else json_path} exists; a session file is never "
-                "overwritten, so nothing was written. Import into a new --data-dir (or leave out "
-                "the results of sessions imported before).")
     facts = walker_set_facts(walker_set, set_dir)
+    contents = {}
+    for key, session in sessions.items():
+        session.check_against_plan()
+        trials = session.contiguous()
+        if trials:
+            content = _content(session, trials, settings, facts, study_id)
+            contents[key] = (content, compare_existing(data_dir, content))
     written = []
     for observer in sorted({key[0] for key in sessions}):
         with lock_observer(data_dir, observer):  # not while `experiment run` sits this observer
             for key in sorted(k for k in sessions if k[0] == observer):
-                session = sessions[key]
-                trials = session.contiguous()
-                if not trials:
+                if key not in contents:
                     report(f"observer {key[0]} session {key[1]}: no trial 1 in the results; "
                            "nothing written for it.")
                     continue
-                written.append(_write_session(session, trials, data_dir, settings, facts,
-                                              study_id, report))
+                content, existing = contents[key]
+                path = _write_session(content, existing, data_dir, report)
+                if path is not None:
+                    written.append(path)
     return written
 
 
-def _write_session(session: _Session, trials: list[dict], data_dir, settings: Settings,
-                   facts: dict, study_id: str, report) -> Path:
-    plan = session.plan
-    simulated = bool(trials[0]["simulated"])
+class _Content:
+    """What the results of one session write: the sidecar, and per sitting its entry and rows."""
+
+    def __init__(self, session: _Session, trials: list[dict], sidecar: SessionSidecar,
+                 sittings: list[tuple[Sitting, list[dict]]]):
+        self.session, self.trials, self.sidecar, self.sittings = session, trials, sidecar, sittings
+        self.plan = session.plan
+        self.simulated = bool(trials[0]["simulated"])
+        started_at = sittings[0][0].started_at
+        self.rows = [[format_cell(values.get(c)) for c in SESSION_COLUMNS]
+                     for number, (_, records) in enumerate(sittings, 1)
+                     for values in (self.values(r, started_at, number) for r in records)]
+
+    def values(self, record: dict, started_at: str, sitting: int) -> dict:
+        """The cells of a trial's row (the lab's: ``started_at`` is the session's first sitting's)."""
+        values = planned_values(self.plan, record["trial"] - 1, self.simulated)
+        values.update(rating=record.get("rating"), rt_s=record.get("rt_s"),
+                      stim_onset_s=record["stim_onset_s"],
+                      stim_duration_s=record["stim_duration_s"],
+                      n_frames=record["n_frames"], n_dropped=record["n_dropped"],
+                      started_at=started_at, software_version=record["software_version"],
+                      n_clicks=record["n_clicks"], sitting=sitting)
+        return values
+
+    def document(self) -> dict:
+        """The sidecar's document as the import writes it, every sitting recorded."""
+        entries = [replace(entry, settings=None, sitting=number,
+                           first_trial=records[0]["trial"]).to_dict()
+                   for number, (entry, records) in enumerate(self.sittings, 1)]
+        return {**self.sidecar.to_dict(), "sittings": entries}
+
+    def describe(self) -> str:
+        return f"observer {self.plan.row.observer} session {self.plan.row.session}"
+
+
+def _content(session: _Session, trials: list[dict], settings: Settings, facts: WalkerSetFacts,
+             study_id: str) -> _Content:
     software = {"eigenwalkers": trials[0]["software_version"], "jspsych": _jspsych_version(),
                 "platform": "online"}
-    sidecar = replace(make_sidecar(plan, settings, software, facts), platform="online",
+    sidecar = replace(make_sidecar(session.plan, settings, software, facts), platform="online",
                       online={"study_id": study_id})
     by_sitting: dict[int, list[dict]] = {}
     for trial in trials:
         by_sitting.setdefault(trial["sitting"], []).append(trial)
-    file = None
+    sittings = [(_sitting_entry(session.sittings[n], by_sitting[n], settings, software, facts),
+                 by_sitting[n]) for n in sorted(by_sitting)]
+    return _Content(session, trials, sidecar, sittings)
+
+
+LOCATIONS = ("walker_set.path", "settings_file")
+"""Sidecar entries that say where the walker set and the settings file were, not what they were
+(the study id pins those): an import from another folder of the same set is the same import."""
+
+
+def _differences(found, expected, where: str = "") -> list[tuple[str, object, object]]:
+    """The entries (dotted paths) in which two JSON values differ, locations aside."""
+    if where.split("]", 1)[-1].lstrip(".") in LOCATIONS or where in LOCATIONS:
+        return []
+    if isinstance(found, dict) and isinstance(expected, dict):
+        return [d for key in dict.fromkeys([*found, *expected])
+                for d in _differences(found.get(key), expected.get(key),
+                                      f"{where}.{key}" if where else key)]
+    if isinstance(found, list) and isinstance(expected, list) and len(found) == len(expected):
+        return [d for k, (a, b) in enumerate(zip(found, expected))
+                for d in _differences(a, b, f"{where}[{k}]")]
+    return [] if found == expected else [(where, found, expected)]
+
+
+@dataclass(frozen=True)
+class Existing:
+    """A session's files as the import found them: ``state`` is 'new' (no file), 'same' (the
+    results' trials and sittings), 'more' (these and later trials) or 'continues' (the first
+    ``n_rows`` trials and ``n_sittings`` sittings of the results)."""
+
+    state: str
+    n_rows: int = 0
+    n_sittings: int = 0
+
+
+def _show(value) -> str:
+    return "absent" if value is None else json.dumps(value, ensure_ascii=False)
+
+
+def compare_existing(data_dir: Path | str, content: _Content) -> Existing:
+    """How a session's existing files stand to what the results would write.
+
+    Raises
+    ------
+    OnlineImportError
+        Naming the file and what differs, when the files are not the results' (a lab session, a
+        trial or a sitting that differs).
+    DataFileError
+        A file that cannot be read as a session file (a torn line, another plan).
+    """
+    csv_path, json_path = session_paths(data_dir, content.plan.row)
+    if not csv_path.exists():
+        check_no_lone_sidecar(csv_path, json_path)
+        return Existing("new")
+    rows = check_existing_rows(csv_path, content.plan, content.simulated)
+    try:
+        found = read_sidecar_document(json_path)
+    except (OSError, SidecarError) as err:
+        raise OnlineImportError(f"{json_path}: cannot be read as the session's sidecar ({err}); "
+                                "nothing was written.") from None
+    what = content.describe()
+    refused = ("A session file is never overwritten, so nothing was written; import these "
+               "results into a new --data-dir to look at them side by side.")
+    if found.get("platform") != "online":
+        raise OnlineImportError(f"{csv_path}: {what} is there as a lab session (written by run), "
+                                f"not imported from the online study. {refused}")
+    expected = content.document()
+    for k, (a, b) in enumerate(zip(rows, content.rows)):
+        if a != b:
+            cells = [f"{c} {a[i]!r} in the file, {b[i]!r} in the results"
+                     for i, c in enumerate(SESSION_COLUMNS) if a[i] != b[i]]
+            raise OnlineImportError(f"{csv_path}, line {k + 2}: {what} was imported before, and "
+                                    f"trial {k + 1} differs: {'; '.join(cells)}. {refused}")
+    top = _differences({k: v for k, v in found.items() if k != "sittings"},
+                       {k: v for k, v in expected.items() if k != "sittings"})
+    old, new = found.get("sittings") or [], expected["sittings"]
+    for k, (a, b) in enumerate(zip(old, new)):
+        grows = (a.get("first_trial") == b.get("first_trial") and k + 1 == min(len(old), len(new))
+                 and len(rows) != len(content.rows))
+        top += _differences({**a, "frame_timing": None} if grows else a,
+                            {**b, "frame_timing": None} if grows else b, f"sittings[{k}]")
+    if top:
+        key, a, b = top[0]
+        more = f" (and {len(top) - 1} more)" if len(top) > 1 else ""
+        raise OnlineImportError(f"{json_path}: {what} was imported before, and its sidecar's "
+                                f"{key!r} is {_show(a)} in the file but {_show(b)} from the "
+                                f"results{more}. {refused}")
+    if len(rows) >= len(content.rows):
+        return Existing("same" if len(rows) == len(content.rows) else "more", len(rows),
+                        len(old))
+    return Existing("continues", len(rows), len(old))
+
+
+def _write_session(content: _Content, existing: Existing, data_dir, report) -> Path | None:
+    """Write (or continue) one session's files as ``existing`` found them; None when skipped."""
+    plan, n_planned = content.plan, len(content.plan.trials)
+    csv_path, json_path = session_paths(data_dir, plan.row)
+    n_trials = len(content.trials)
+    if existing.state in ("same", "more"):
+        extra = existing.n_rows - n_trials
+        report(f"{content.describe()}: already imported ({csv_path} holds these {n_trials} "
+               f"trials{f' and {extra} more' if extra else ''}, the same sittings); skipped.")
+        return None
+    if existing.state == "continues" and len(check_existing_rows(
+            csv_path, plan, content.simulated)) != existing.n_rows:
+        raise OnlineImportError(f"{csv_path}: changed while the results were checked; nothing "
+                                "more was written for it. Import again.")
+    started_at = content.sittings[0][0].started_at
     timing = []
-    for number in sorted(by_sitting):
-        rows = by_sitting[number]
-        entry = _sitting_entry(session.sittings[number], rows, settings, software, facts)
+    for number, (entry, records) in enumerate(content.sittings, 1):
+        new = [r for r in records if r["trial"] > existing.n_rows]
+        if not new:
+            continue
         timing.append(entry.frame_timing.describe())
-        file = open_session_file(data_dir, plan, sidecar, entry, simulated)
+        if number <= existing.n_sittings:  # the file's last sitting goes on
+            with SessionWriter(csv_path) as writer:
+                for record in new:
+                    writer.append(content.values(record, started_at, number))
+            record_frame_timing(json_path, number, entry.frame_timing)
+            continue
+        file = open_session_file(data_dir, plan, content.sidecar, entry, content.simulated)
         try:
-            for record in rows:
-                index = record["trial"] - 1
-                values = planned_values(plan, index, simulated)
-                values.update(rating=record.get("rating"), rt_s=record.get("rt_s"),
-                              stim_onset_s=record["stim_onset_s"],
-                              stim_duration_s=record["stim_duration_s"],
-                              n_frames=record["n_frames"], n_dropped=record["n_dropped"],
-                              started_at=file.started_at,
-                              software_version=record["software_version"],
-                              n_clicks=record["n_clicks"], sitting=file.sitting)
-                file.append(values)
+            for record in new:
+                file.append(content.values(record, file.started_at, file.sitting))
         finally:
             file.close()
-    n_planned = len(plan.trials)
-    missing = sorted(set(session.trials) - {t["trial"] for t in trials})
-    note = (f"; trials {', '.join(map(str, missing))} not written: trial {len(trials) + 1} is "
+    missing = sorted(set(content.session.trials) - {t["trial"] for t in content.trials})
+    note = (f"; trials {', '.join(map(str, missing))} not written: trial {n_trials + 1} is "
             "missing from the results" if missing else "")
-    report(f"observer {plan.row.observer} session {plan.row.session}: {len(trials)} of {n_planned} "
-           f"trials in {file.csv_path}{note}")
+    added = (f"trials {existing.n_rows + 1}-{n_trials} added to the {existing.n_rows} imported "
+             "before, now " if existing.state == "continues" else "")
+    report(f"{content.describe()}: {added}{n_trials} of {n_planned} trials in {csv_path}{note}")
     for line in timing:
         report(f"  {line}")
-    return file.csv_path
+    return csv_path
