@@ -48,7 +48,7 @@ from stimuli.walkerset import WalkerSet, read_walker_set
 
 from .design import check_against_schedule, design_warnings
 from .sessionfile import DEFAULT_BUTTONS, RatingsError, TornLine, file_facts, read_session
-from .sidecars import Sidecar, check_session, check_walker_set, read_sidecar, study_buttons
+from .sidecars import NO_WINDOW, Sidecar, check_session, check_walker_set, read_sidecar, study_buttons
 
 __all__ = ["DEFAULT_BUTTONS", "RatingData", "RatingsError", "TornLine", "axis_name", "mean_ratings",
            "oriented_score", "read_ratings", "read_session"]
@@ -236,6 +236,13 @@ def sitting_timing(summaries) -> dict:
             "longest_frame_s": max((s.longest_frame_s for s in summaries), default=np.nan)}
 
 
+NO_WINDOW_TIMING = {"n_frames_planned": np.nan, "n_dropped": np.nan, "dropped_fraction": np.nan,
+                    "worst_trial_dropped_fraction": np.nan, "dropped_frames_warning": False,
+                    "pacing": NO_WINDOW, "longest_frame_s": np.nan}
+"""The frame timing of a session run without a window (every sitting's display mode
+``no-window``): no frame was shown, so the counts are empty (NaN; its rows' ``n_dropped`` 0 counts
+nothing) and the pacing says why."""
+
 DROPPED_FRAMES = (f"more than {SESSION_DROPPED_WARNING:.0%} of a session's frames or "
                   f"{TRIAL_DROPPED_WARNING:.0%} of a trial's were dropped, so the walker's motion "
                   "was not smooth there")
@@ -265,8 +272,10 @@ def _session_row(f: _File, folder: Path, n_walkers: int) -> dict:
             "n_missing": int(frame["rating"].isna().sum()) if n_trials else 0,
             "complete": complete, "simulated": bool(n_trials and frame["simulated"].any()),
             "sidecar": f.sidecar.note, "torn_line": None if torn is None else torn.line,
-            "exclusion": exclusion, **frame_columns(frame),
-            **sitting_timing(f.sidecar.frame_timing), "platform": f.sidecar.platform}
+            "exclusion": exclusion,
+            **(NO_WINDOW_TIMING if f.sidecar.windowless else
+               {**frame_columns(frame), **sitting_timing(f.sidecar.frame_timing)}),
+            "platform": f.sidecar.platform}
 
 
 def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,

@@ -22,6 +22,7 @@ from .htmlkit import table as _table
 from .pipeline import Analysis
 from .ratings import DROPPED_FRAMES, UNBALANCED
 from .report_axes import axes_section
+from .sidecars import NO_WINDOW
 
 PACKAGES = ("numpy", "scipy", "pandas", "statsmodels", "pingouin", "matplotlib", "imageio")
 
@@ -72,6 +73,8 @@ def _frame_warnings(data) -> str:
 
 def _frames_cell(s) -> str:
     """A session's dropped frames for the sessions table, marked when over the thresholds."""
+    if s.pacing == NO_WINDOW:
+        return "n/a (no window)"
     if not s.n_frames_planned:
         return "–"
     if not s.n_dropped:

@@ -42,6 +42,9 @@ from .sessionfile import RatingsError
 
 logger = logging.getLogger(__name__)
 
+NO_WINDOW = "no-window"
+"""The display mode a sitting without a window records (``display.mode``)."""
+
 
 @dataclass
 class Sidecar:
@@ -63,6 +66,9 @@ class Sidecar:
     """The frame timing of the sittings that recorded one (window sittings)."""
     platform: str = "lab"
     """``lab`` (PsychoPy) or ``online`` (``experiment import-online``); ``lab`` when not recorded."""
+    windowless: bool = False
+    """Every sitting ran without a window (``run --simulate --no-window``, display mode
+    :data:`NO_WINDOW`): no frame was shown, so none can have been dropped."""
 
     @property
     def note(self) -> str:
@@ -99,7 +105,9 @@ def read_sidecar(csv_path: Path | str) -> Sidecar:
                    schedule_row=record.schedule_row.to_dict(), walker_set=record.walker_set,
                    frame_timing=tuple(t.frame_timing for t in record.sittings
                                       if t.frame_timing is not None),
-                   platform=record.platform or "lab")
+                   platform=record.platform or "lab",
+                   windowless=bool(record.sittings) and all(
+                       t.display.get("mode") == NO_WINDOW for t in record.sittings))
 
 
 def study_buttons(sidecars: list[Sidecar], given: int | None, default: int) -> tuple[int, str]:

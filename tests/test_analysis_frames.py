@@ -129,3 +129,34 @@ def test_sessions_csv_has_the_frame_timing_and_the_warning(analysed, capsys):
     assert '<span class="bad">1.04% (worst trial 1.2%)</span>' in report
     assert "<td class=text>0.60% (worst trial 4.8%)</td>" in report  # 03: under both thresholds
     assert report.count("<td class=text>none</td>") == 12 - 4
+
+
+def test_sessions_without_a_window_show_no_frame_counts(analysed, tmp_path):
+    """`run --no-window` shows no frame, so it dropped none and kept none: sessions.csv leaves the
+    counts empty (read back as NaN), pacing says 'no-window', and the report says n/a."""
+    root, walkers = analysed
+    data = tmp_path / "data"
+    schedule = read_schedule(make_schedule_file(tmp_path / "schedule.csv", 4, seed=2))
+    settings = load_settings()
+    run_observer(schedule, "02", read_walker_set(walkers), walkers, data, settings,
+                 lambda: HeadlessDisplay(settings), simulate=True, session=1)
+    for path in (root / "data" / "sub-01").iterdir():  # beside a window session
+        (data / "sub-01").mkdir(exist_ok=True)
+        (data / "sub-01" / path.name).write_bytes(path.read_bytes())
+    out = tmp_path / "analysis"
+    assert main(["run", "--ratings", str(data), "--walkers", str(walkers), "--out", str(out),
+                 "--components", "3", "--permutations", "0", "--no-figures",
+                 "--include-simulated"]) == 0
+    sessions = pd.read_csv(out / "sessions.csv", dtype={"observer": str}, keep_default_na=False,
+                           na_values=[""]).set_index(["observer", "session"])
+    headless = sessions.loc[("02", 1)]
+    for column in ("n_frames_planned", "n_dropped", "dropped_fraction",
+                   "worst_trial_dropped_fraction", "longest_frame_s"):
+        assert pd.isna(headless[column]), column
+    assert headless["pacing"] == "no-window" and not headless["dropped_frames_warning"]
+    assert sessions["dropped_frames_warning"].dtype == bool
+    assert sessions["n_dropped"].dtype == float
+    assert sessions.loc[("01", 1), "n_dropped"] == 30
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert report.count("n/a (no window)") == 1
+    assert '<span class="bad">0.89% (worst trial 7.1%)</span>' in report
