@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "make-default": "stimuli",
     "schedule": "experiment",
     "run": "experiment",
+    "settings": "experiment",
     "export-bids": "experiment",
     "export-online": "experiment",
     "import-online": "experiment",

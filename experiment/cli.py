@@ -15,6 +15,7 @@ from stimuli.outputs import check_not_an_input, check_output_file
 from stimuli.walkerset import WalkerSetError, read_walker_set
 
 from .datafile import DataFileError
+from .extras import install_hint
 from .formats.labels import check_bids_label, parse_scales
 from .formats.schedule import ScheduleError, read_schedule, write_schedule
 from .observer import TraitError
@@ -58,8 +59,7 @@ def window_display(settings, walker_set, simulated: bool, profile=None):
 
         return WindowDisplay(settings, walker_set, simulated=simulated, profile=profile)
     except ImportError as err:
-        raise CommandError(f"Cannot open the PsychoPy window: {err}. Install the experiment's "
-                           "dependencies (pip install -e '.[experiment]').") from None
+        raise CommandError(f"Cannot open the PsychoPy window: {err}. {install_hint()}.") from None
     except Exception as err:
         if type(err).__name__ != "NoSuchDisplayException":  # pyglet's; its module varies
             raise
@@ -151,6 +151,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     done = sum(r.status == "complete" for r in results)
     print(f"observer {args.observer}: {done} session(s) finished in this run"
           f"{', stopped early' if stopped else ''} ({time.monotonic() - started:.1f} s)")
+    return 0
+
+
+def cmd_settings(args: argparse.Namespace) -> int:
+    from stimuli.files import write_text
+
+    from .settings import DEFAULT_SETTINGS_PATH
+
+    text = DEFAULT_SETTINGS_PATH.read_text(encoding="utf-8")
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.out)
+    check_output_file(out, kind="a settings file", make_folder=False)
+    try:
+        write_text(out, text)
+    except FileExistsError:
+        raise
+    except OSError as err:
+        raise CommandError(f"--out {out}: cannot write the settings file ({err.strerror}).") from None
+    print(f"wrote {out}: every setting with its default and what it means. Keep the keys you "
+          f"change (describe the lab's [monitor]), delete the others, and give it to schedule, "
+          f"run and export-online as --settings {out}.")
     return 0
 
 
@@ -279,6 +302,16 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                      help="use the monitor saved as NAME in PsychoPy's Monitor Center (its width, "
                           "distance and pixels replace the [monitor] defaults)")
     run.set_defaults(func=cmd_run)
+
+    settings = commands.add_parser(
+        "settings", help="write the default settings file, every key documented",
+        description="Write the session settings with their defaults and what each key means (the "
+                    "package's default_settings.toml), as a start for the lab's own file: keep "
+                    "the keys you change and give the file to schedule, run and export-online "
+                    "with --settings.")
+    settings.add_argument("--out", metavar="TOML",
+                          help="new settings file (default: print it)")
+    settings.set_defaults(func=cmd_settings)
 
     export = commands.add_parser(
         "export-online", help="write the study as a jsPsych web page (a static folder)",

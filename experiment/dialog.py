@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from .extras import install_hint
+
 TITLE = "eigenwalkers: rating session"
 ALL_SESSIONS = "all remaining"
 ANSWER = "eigenwalkers-dialog-answer: "
@@ -63,9 +65,8 @@ def ask_observer(observers: list[str], sessions: list[int],
         import psychopy  # noqa: F401  (the child needs it; its absence is said here)
     except ImportError:
         raise DialogError(
-            "PsychoPy's observer dialog needs PsychoPy, which is not installed (install the "
-            "experiment's extra: python -m pip install '.[experiment]'). Or give the observer on "
-            "the command line: --observer ID (and --session K).") from None
+            f"PsychoPy's observer dialog needs PsychoPy, which is not installed. {install_hint()}. "
+            "Or give the observer on the command line: --observer ID (and --session K).") from None
     request = json.dumps({"observers": observers, "sessions": sessions, "session": session})
     root = str(Path(__file__).resolve().parents[1])
     result = subprocess.run([sys.executable, "-P", "-c", CHILD.format(root=root)],

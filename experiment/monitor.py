@@ -20,6 +20,7 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from .extras import install_hint
 from .settings import Settings, SettingsError, replace_settings
 
 logger = logging.getLogger(__name__)
@@ -59,8 +60,8 @@ def read_monitor_profile(name: str) -> MonitorProfile:
     except ImportError:
         raise MonitorProfileError(
             f"--monitor {name!r}: PsychoPy's Monitor Center profiles need PsychoPy, which is not "
-            "installed (install the experiment's extra: python -m pip install '.[experiment]'), or "
-            "describe the screen in the settings file's [monitor] section instead.") from None
+            f"installed. {install_hint()}; or describe the screen in the settings file's [monitor] "
+            "section instead.") from None
 
     saved = sorted(monitors.getAllMonitors())
     folder = Path(monitors.calibTools.monitorFolder)

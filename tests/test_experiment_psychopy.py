@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import pytest
 from experiment_support import make_schedule_file, make_walker_folder, read_rows, write_toml
 
 from experiment.cli import main
+from experiment.extras import install_command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -161,16 +163,28 @@ def test_without_psychopy_monitor_and_the_dialog_say_what_to_install(study, tmp_
               str(tmp_path / "data")]
     assert main([*common, "--observer", "01", "--simulate", "--no-window", "--monitor",
                  "lab3"]) == 1
+    # the command installs into this interpreter, from this checkout
+    install = (f"Install the experiment's extra (PsychoPy; about 1 GB, 2-3 minutes): "
+               f"{sys.executable} -m pip install -e '{Path(__file__).resolve().parents[1]}"
+               "[experiment]'")
+    assert install_command().startswith(f"{shlex.quote(sys.executable)} -m pip install -e ")
     assert capsys.readouterr().err == (
         "error: --monitor 'lab3': PsychoPy's Monitor Center profiles need PsychoPy, which is not "
-        "installed (install the experiment's extra: python -m pip install '.[experiment]'), or "
-        "describe the screen in the settings file's [monitor] section instead.\n")
+        f"installed. {install}; or describe the screen in the settings file's [monitor] "
+        "section instead.\n")
     assert main(common) == 1
     assert capsys.readouterr().err == (
-        "error: PsychoPy's observer dialog needs PsychoPy, which is not installed (install the "
-        "experiment's extra: python -m pip install '.[experiment]'). Or give the observer on the "
-        "command line: --observer ID (and --session K).\n")
+        f"error: PsychoPy's observer dialog needs PsychoPy, which is not installed. {install}. "
+        "Or give the observer on the command line: --observer ID (and --session K).\n")
+    monkeypatch.setitem(sys.modules, "experiment.window", None)  # even if imported before
+    assert main([*common, "--observer", "01", "--simulate"]) == 1  # the window
+    err = capsys.readouterr().err
+    assert err.startswith("error: Cannot open the PsychoPy window: import of ") and \
+        err.endswith(f"halted; None in sys.modules. {install}.\n")
     assert not (tmp_path / "data").exists()
+    monkeypatch.setattr("experiment.extras.is_checkout", lambda: False)  # from a wheel
+    assert install_command() == f"{shlex.quote(sys.executable)} -m pip install " \
+                                "'eigenwalkers[experiment]'"
 
 
 @pytest.mark.window

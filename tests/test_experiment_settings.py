@@ -187,3 +187,25 @@ def test_every_setting_has_an_error_test():
     for section, cls in SECTIONS.items():
         for key in cls.__dataclass_fields__:
             assert f"'{section}.{key}'" in source, f"no error test for {section}.{key}"
+
+
+def test_the_settings_command_writes_the_documented_defaults(tmp_path, capsys):
+    """`eigenwalkers settings --out lab.toml` gives a pip install the file README step 3 copies."""
+    from eigenwalkers.cli import main as eigenwalkers_main
+    from experiment.settings import DEFAULT_SETTINGS_PATH
+
+    out = tmp_path / "lab.toml"
+    assert eigenwalkers_main(["settings", "--out", str(out)]) == 0
+    assert f"wrote {out}: every setting with its default" in capsys.readouterr().out
+    assert out.read_text(encoding="utf-8") == DEFAULT_SETTINGS_PATH.read_text(encoding="utf-8")
+    assert load_settings(out).as_dict() == load_settings().as_dict()
+    out.write_text("[monitor]\ndistance_cm = 60.0\n")
+    assert eigenwalkers_main(["settings", "--out", str(out)]) == 1
+    assert capsys.readouterr().err == (f"error: {out} already exists; a settings file is never "
+                                       "overwritten. Choose another --out file.\n")
+    assert out.read_text() == "[monitor]\ndistance_cm = 60.0\n"
+    assert eigenwalkers_main(["settings"]) == 0
+    assert capsys.readouterr().out == DEFAULT_SETTINGS_PATH.read_text(encoding="utf-8")
+    missing = tmp_path / "nowhere" / "lab.toml"
+    assert eigenwalkers_main(["settings", "--out", str(missing)]) == 1
+    assert "nowhere" in capsys.readouterr().err and not missing.parent.exists()
