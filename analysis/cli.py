@@ -167,7 +167,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     if args.space is not None:
         if not Path(args.space).is_file():
             raise ValueError(f"--space {args.space}: no such file; give the eigenwalkers.npz "
-                             "written by 'python -m stimuli fit'.")
+                             "written by 'eigenwalkers fit'.")
         space = EigenwalkerSpace.load(args.space)
         check_same_space(model, space, where=f"--space {args.space}")
     walker_set = read_walker_set(args.walkers)
@@ -213,7 +213,7 @@ def build_parser(prog: str = "python -m analysis") -> argparse.ArgumentParser:
                      help="rating buttons: ratings are 1..N (default: from the session sidecars; "
                           "6 for sessions without one); must agree with the sidecars")
     run.add_argument("--schedule", metavar="SCHEDULE_CSV",
-                     help="the study's schedule (from 'python -m experiment schedule'): planned "
+                     help="the study's schedule (from 'eigenwalkers schedule'): planned "
                           "sessions without a file are listed, files it does not plan refused")
     run.add_argument("--groups", metavar="COLUMN",
                      help="a walkers.csv column whose walkers belong together (e.g. subject: walks "
@@ -221,7 +221,7 @@ def build_parser(prog: str = "python -m analysis") -> argparse.ArgumentParser:
                           "groups")
     run.add_argument("--normalise-size", action="store_true",
                      help="scale every walker to the population's mean height before the PCA "
-                          "(as 'python -m stimuli fit --normalise-size')")
+                          "(as 'eigenwalkers fit --normalise-size')")
     run.add_argument("--include-simulated", action="store_true",
                      help="accept rows of simulated observers (refused by default)")
     run.add_argument("--overwrite", action="store_true",
@@ -242,13 +242,13 @@ def build_parser(prog: str = "python -m analysis") -> argparse.ArgumentParser:
                     "(sex as a probability of male), and how far the walker lies outside the "
                     "training population.")
     predict.add_argument("--axes", required=True, metavar="AXES_JSON",
-                         help="axes.json written by 'python -m analysis run'")
+                         help="axes.json written by 'eigenwalkers analyse'")
     predict.add_argument("--walkers", required=True, metavar="NEW_SET_DIR",
                          help="the walker set to predict")
     predict.add_argument("--out", required=True, metavar="OUT_CSV",
                          help="new CSV file (an existing file is refused)")
     predict.add_argument("--space", metavar="NPZ",
-                         help="eigenwalkers.npz from 'python -m stimuli fit': refused unless it is "
+                         help="eigenwalkers.npz from 'eigenwalkers fit': refused unless it is "
                               "numerically the axes' space")
     predict.add_argument("--flag-p", type=probability, default=None, metavar="P",
                          help="flag walkers whose distance or residual p-value is below P "

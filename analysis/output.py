@@ -58,7 +58,7 @@ def manifest(analysis: Analysis | None = None, command: str = "") -> Manifest:
     """The manifest of an ``analysis run`` output (``analysis-run.json``, listing every file)."""
     details = {} if analysis is None else {"software_version": __version__,
                                            "created_at": analysis.created_at, "command": command}
-    return Manifest(MANIFEST, MANIFEST_FORMAT, "python -m analysis run", "analysis", details)
+    return Manifest(MANIFEST, MANIFEST_FORMAT, "eigenwalkers analyse", "analysis", details)
 
 
 def check_previous_run(folder: Path | str, shown: Path | str | None = None) -> list[str]:

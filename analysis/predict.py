@@ -113,7 +113,7 @@ def prediction_model(document: AxesDocument) -> PredictionModel:
     if population is None:
         raise AxesFileError(f"{where}: has no 'population' entry (the training walkers' distances "
                             "and residuals), so new walkers cannot be compared with them; make the "
-                            "axes again with this version's 'python -m analysis run'.")
+                            "axes again with this version's 'eigenwalkers analyse'.")
     if population.n_components != space.n_components_:
         raise AxesFileError(f"{where}: population 'n_components' is {population.n_components}, "
                             f"the space has {space.n_components_}.")
@@ -126,7 +126,7 @@ def prediction_model(document: AxesDocument) -> PredictionModel:
         axes.append(axis)
     if not axes:
         raise AxesFileError(f"{where}: no axis has a 'prediction' entry; make the axes again with "
-                            "this version's 'python -m analysis run'.")
+                            "this version's 'eigenwalkers analyse'.")
     try:
         band = numbers(document.linearisation.get("band_hz", list(DEFAULT_BAND_HZ)),
                        f"{where}: linearisation 'band_hz'")
@@ -142,7 +142,7 @@ def read_model(path: Path | str) -> PredictionModel:
     """Read an axes.json file (:func:`stimuli.axes.read_axes`) and check it for prediction."""
     path = Path(path)
     if not path.is_file():
-        raise AxesFileError(f"{path}: no such axes file; 'python -m analysis run' writes one "
+        raise AxesFileError(f"{path}: no such axes file; 'eigenwalkers analyse' writes one "
                             "(OUT_DIR/axes.json).")
     return prediction_model(read_axes(path))
 

@@ -23,7 +23,7 @@ from .runner import RunError, observer_rows, run_observer
 from .schedule import balance_notes, balance_table, make_schedule
 from .settings import SettingsError, load_settings
 
-NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a python -m experiment "
+NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a eigenwalkers "
                    "run …), or let a simulated observer answer without a window (--simulate "
                    "--no-window).")
 
@@ -283,7 +283,7 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "and screen settings may change); complete sessions are skipped. Escape stops "
                     "cleanly.")
     run.add_argument("--schedule", required=True, metavar="CSV",
-                     help="the study's schedule (from 'python -m experiment schedule'): the "
+                     help="the study's schedule (from 'eigenwalkers schedule'): the "
                           "observer's rows give the sessions' scales, viewpoints and seeds")
     run.add_argument("--observer", metavar="ID",
                      help="observer id (e.g. 01); without it PsychoPy's dialog asks for the "
@@ -321,7 +321,7 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "[online] settings say how degrees become pixels (virtual chinrest or a fixed "
                     "px_per_deg). Its README.txt says how to run it and get the results back.")
     export.add_argument("--schedule", required=True, metavar="CSV",
-                        help="the schedule (python -m experiment schedule): its observers and "
+                        help="the schedule (eigenwalkers schedule): its observers and "
                              "sessions")
     export.add_argument("--walkers", required=True, metavar="SET_DIR", help="walker set folder")
     export.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder")

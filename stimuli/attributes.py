@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .checks import ParameterError
 from .files import open_text, write_new
 from .walkerset import (
     UNREADABLE,
@@ -98,8 +99,14 @@ def read_attribute_table(path: Path | str) -> pd.DataFrame:
     return pd.DataFrame.from_records(records, columns=header)
 
 
-class AttributeConflictError(ValueError):
-    """Given attributes would change values that are already filled in (and ``replace`` is off)."""
+class AttributeConflictError(ParameterError):
+    """Given attributes would change values that are already filled in (and ``replace`` is off).
+
+    A :class:`~stimuli.checks.ParameterError` of ``replace``, so that a command's message names
+    its flag (``--replace``) and the library's the parameter."""
+
+    def __init__(self, template: str):
+        super().__init__("replace", template)
 
 
 @dataclass
@@ -218,8 +225,7 @@ def attach_attributes(attributes: pd.DataFrame, given: pd.DataFrame, *, origin: 
         more = f" (and {len(match.changed) - 10} more)" if len(match.changed) > 10 else ""
         raise AttributeConflictError(
             f"{origin} would change {len(match.changed)} value{'s' * (len(match.changed) != 1)} "
-            f"already filled in: {cells}{more}. Nothing was changed (to replace them: --replace, "
-            "or replace=True).")
+            f"already filled in: {cells}{more}. Nothing was changed (to replace them: {{the}}).")
     match.table = typed_attributes(pd.DataFrame(strings, columns=list(strings)))
     return match
 
@@ -261,7 +267,8 @@ def update_set_attributes(set_dir: Path | str, given: pd.DataFrame, *, origin: s
     replace : bool
         Allow changing values already filled in.
     dry_run : bool
-        Only report what would change.
+        Only report what would change: the values that would replace filled-in ones are listed in
+        ``changed`` even without ``replace`` (which the real run then needs).
 
     Returns
     -------
@@ -286,7 +293,7 @@ def update_set_attributes(set_dir: Path | str, given: pd.DataFrame, *, origin: s
                                          "listing its walkers")
     with _exclusive(folder):
         match = attach_attributes(read_attributes(table_path), given, origin=origin,
-                                  replace=replace)
+                                  replace=replace or dry_run)
         if dry_run or not (match.filled or match.changed or match.added_columns):
             return match, None
         backup = _backup_path(folder)

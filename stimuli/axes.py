@@ -181,7 +181,7 @@ class Axis:
                              "the walkers an axis was fitted to, and this file has none (it was "
                              "written before patterns were stored, or it holds published axes "
                              "such as BMWalker.js's, which come without their walkers); make the "
-                             "axes again from the walkers with 'python -m analysis run', or move "
+                             "axes again from the walkers with 'eigenwalkers analyse', or move "
                              "along the filter (direction='filter', --direction filter).")
         return self.pattern.direction, self.pattern.sd
 

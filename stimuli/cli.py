@@ -44,7 +44,7 @@ FIT_OUTPUTS = ("linear_walkers.csv", "eigenwalkers.npz", "summary.json", "fit-ru
 
 def fit_manifest(details: dict | None = None) -> Manifest:
     """``fit-run.json``: the files ``fit`` wrote, so that ``--overwrite`` replaces only those."""
-    return Manifest("fit-run.json", "eigenwalkers-fit-run", "python -m stimuli fit", "fit",
+    return Manifest("fit-run.json", "eigenwalkers-fit-run", "eigenwalkers fit", "fit",
                     details or {})
 
 
@@ -165,7 +165,7 @@ def cmd_render(args: argparse.Namespace) -> int:
                            f"{', '.join(FORMATS)}; got {out.suffix or 'none'!r}.")
     check_output_file(out, inputs=(args.walkers, args.space, args.vector, args.axes),
                       overwrite=args.overwrite, recognise=lambda p: is_picture(p, out.suffix),
-                      what="'python -m stimuli render'")
+                      what="'eigenwalkers render'")
     if out.suffix.lower() == ".mp4":
         check_mp4_writer()  # before the walkers are read and linearised
     vector, label = _render_vector(args)
@@ -197,7 +197,7 @@ def cmd_viewer(args: argparse.Namespace) -> int:
     from .viewer import is_viewer_page, set_name, write_viewer
 
     out = check_output_file(args.out, inputs=(args.walkers, args.axes), overwrite=args.overwrite,
-                            recognise=is_viewer_page, what="'python -m stimuli viewer'")
+                            recognise=is_viewer_page, what="'eigenwalkers viewer'")
     walker_set = read_walker_set(args.walkers)
     components = args.components
     if args.axes:
@@ -384,6 +384,11 @@ def cmd_attributes(args: argparse.Namespace) -> int:
         print(f"{verb}fill {len(match.filled)} empty cell{'s' * (len(match.filled) > 1)}")
     for wid, column, old, new in match.changed:
         print(f"{verb}change {wid} {column}: {old} → {new}")
+    if args.dry_run and match.changed and not args.replace:
+        n = len(match.changed)
+        print(f"{'this change replaces a value' if n == 1 else f'these {n} changes replace values'}"
+              " already filled in: without --dry-run, give --replace too (otherwise the command "
+              "refuses and changes nothing)")
     if backup is not None:
         print(f"wrote {Path(args.set_dir) / 'walkers.csv'} (the previous version is kept as "
               f"{backup}); the trajectories are unchanged")
@@ -475,7 +480,7 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
                         help="with --component or --axis: position along it in SD (default 3)")
     source.add_argument("--vector", metavar="JSON", help="a walker-vector JSON file")
     source.add_argument("--axes", metavar="AXES_JSON",
-                        help="axes.json from 'python -m analysis run' (the mean walker, or with "
+                        help="axes.json from 'eigenwalkers analyse' (the mean walker, or with "
                              "--axis a walker along an axis)")
     source.add_argument("--axis", metavar="NAME",
                         help="with --axes: the axis to move along (e.g. sex, weight_kg, happy)")
@@ -512,9 +517,9 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
         description="Write one self-contained HTML page with the mean walker of SET_DIR and a "
                     "slider for every axis of AXES.json and for the first eigenwalkers, plus "
                     "viewpoint, speed, points or stick figure, inversion, and a button that "
-                    "downloads the current walker as JSON for 'python -m stimuli render --vector'.")
+                    "downloads the current walker as JSON for 'eigenwalkers render --vector'.")
     viewer.add_argument("--walkers", required=True, metavar="SET_DIR", help="walker set folder")
-    viewer.add_argument("--axes", metavar="AXES_JSON", help="axes.json from 'python -m analysis run'")
+    viewer.add_argument("--axes", metavar="AXES_JSON", help="axes.json from 'eigenwalkers analyse'")
     viewer.add_argument("--out", required=True, metavar="HTML", help="the page to write")
     viewer.add_argument("--components", type=components, metavar="K",
                         help="eigenwalkers of the space (default: as in --axes, else 15)")

@@ -457,10 +457,10 @@ class EigenwalkerSpace:
             archive = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as err:
             raise ValueError(f"{path}: cannot be read as an eigenwalker space; expected the .npz "
-                             f"file that 'python -m stimuli fit' writes ({err}).") from err
+                             f"file that 'eigenwalkers fit' writes ({err}).") from err
         if not isinstance(archive, np.lib.npyio.NpzFile):
             raise ValueError(f"{path}: not an eigenwalker space file; expected the .npz file that "
-                             "'python -m stimuli fit' writes.")
+                             "'eigenwalkers fit' writes.")
         with archive:
             needed = {"format_version", "mean", "components", "scores", "explained_variance",
                       "explained_variance_ratio", "singular_values", "walker_ids", "omega_scale",

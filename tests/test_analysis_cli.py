@@ -347,7 +347,7 @@ def test_non_empty_output_refused_without_overwrite(small_study, capsys):
     before = _snapshot(out)
     assert _run(ratings, walkers, out) == 1
     assert (f"error: {out} is not empty; choose a new output folder (or pass --overwrite to "
-            "replace the output of an earlier 'python -m analysis run' there)."
+            "replace the output of an earlier 'eigenwalkers analyse' there)."
             in capsys.readouterr().err)
     assert _snapshot(out) == before
 
@@ -383,8 +383,8 @@ def test_overwrite_refuses_a_folder_with_data(tmp_path, small_study, capsys):
     assert _snapshot(folder) == before
     session.unlink()
     assert _run(ratings, walkers, folder, "--overwrite") == 1
-    assert (f"error: --overwrite refused: --out {folder} was not written by 'python -m analysis "
-            "run' (it "
+    assert (f"error: --overwrite refused: --out {folder} was not written by 'eigenwalkers "
+            "analyse' (it "
             "has no analysis-run.json), so it is not replaced. It holds: labbook.txt, sub-09/ (0 "
             "files). Choose a new output folder." in capsys.readouterr().err)
     assert (folder / "labbook.txt").read_text() == "day 1: all fine"

@@ -73,7 +73,15 @@ def test_attributes_refuses_to_change_a_filled_value_unless_told(tmp_path, set_d
     assert main(["attributes", str(set_dir), "--from", str(lab)]) == 1
     err = capsys.readouterr().err
     assert (f"error: {lab} would change 1 value already filled in: w002 weight_kg: {old:g} → "
-            f"{old + 5:g}. Nothing was changed (to replace them: --replace, or replace=True).") in err
+            f"{old + 5:g}. Nothing was changed (to replace them: --replace).") in err
+    assert _hashes(tmp_path) == before
+    # --dry-run shows the change, says what the real run needs, and exits 0
+    assert main(["attributes", str(set_dir), "--from", str(lab), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert f"would change w002 weight_kg: {old:g} → {old + 5:g}" in printed
+    assert ("this change replaces a value already filled in: without --dry-run, give --replace "
+            "too (otherwise the command refuses and changes nothing)") in printed
+    assert "nothing was written (--dry-run)" in printed
     assert _hashes(tmp_path) == before
     assert main(["attributes", str(set_dir), "--from", str(lab), "--replace"]) == 0
     assert f"change w002 weight_kg: {old:g} → {old + 5:g}" in capsys.readouterr().out
@@ -182,7 +190,9 @@ def test_attach_keeps_types_and_reports(small_set):
     assert match.added_columns == ["score"] and match.filled == [("w001", "score", "1.5")]
     assert match.table["score"].dtype == float and match.table["weight_kg"].dtype == float
     assert list(match.table["sex"]) == list(table["sex"])
-    with pytest.raises(AttributeConflictError, match="t would change 1 value"):
+    with pytest.raises(AttributeConflictError, match=r"t would change 1 value .*Nothing was "
+                                                     r"changed \(to replace them: the 'replace' "
+                                                     r"parameter\)\."):
         attach_attributes(table, frame.assign(sex=["male" if table["sex"][0] == "female"
                                                    else "female", ""]), origin="t")
 

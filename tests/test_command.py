@@ -39,6 +39,16 @@ def test_help_lists_every_command(capsys):
     assert "'eigenwalkers COMMAND --help'" in out
 
 
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_help_names_the_console_commands(name, capsys):
+    """A command's help refers to the others by the console command (eigenwalkers analyse, not
+    python -m analysis run; those still work, but a reader types what the help says)."""
+    with pytest.raises(SystemExit):
+        main([name, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "python -m" not in text
+
+
 def test_a_sub_command_is_shown_under_the_one_command(capsys):
     with pytest.raises(SystemExit):
         main(["analyse", "--help"])

@@ -481,7 +481,7 @@ def test_window_without_a_display_says_what_to_do(study, tmp_path, display, deta
     assert result.returncode == 1
     assert result.stderr.endswith(
         f"error: Cannot open the PsychoPy window: no display ({detail}). Run the command under a "
-        "virtual display (xvfb-run -a python -m experiment run …), or let a simulated observer "
+        "virtual display (xvfb-run -a eigenwalkers run …), or let a simulated observer "
         "answer without a window (--simulate --no-window).\n"), result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "data").exists()

@@ -120,7 +120,7 @@ def test_fit_overwrite_replaces_only_an_earlier_fit(tmp_path, small_set_dir, cap
     other.mkdir()
     (other / "linear_walkers.csv").write_text("walker_id\n")  # same name, not a fit's output
     assert stimuli_main(["fit", str(small_set_dir), "--out", str(other), "--overwrite"]) == 1
-    assert (f"--overwrite refused: --out {other} was not written by 'python -m stimuli fit' (it "
+    assert (f"--overwrite refused: --out {other} was not written by 'eigenwalkers fit' (it "
             "has no fit-run.json)") in capsys.readouterr().err
     assert (other / "linear_walkers.csv").read_text() == "walker_id\n"
 
@@ -139,7 +139,7 @@ def test_viewer_overwrite_never_replaces_an_input_or_another_page(tmp_path, smal
     viewer = ["viewer", "--walkers", str(small_set_dir), "--out", str(page), "--components", "3",
               "--overwrite"]
     assert stimuli_main(viewer) == 1
-    assert (f"--overwrite refused: {page} was not written by 'python -m stimuli viewer'"
+    assert (f"--overwrite refused: {page} was not written by 'eigenwalkers viewer'"
             in capsys.readouterr().err)
     assert page.read_text() == "<html>my own page</html>"
     page.unlink()

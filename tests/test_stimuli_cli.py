@@ -53,7 +53,7 @@ def test_fit_refuses_to_overwrite(fitted, small_set_dir, capsys):
     assert main(["fit", str(small_set_dir), "--out", str(fitted)]) == 1
     err = capsys.readouterr().err
     assert (f"{fitted} is not empty; choose a new output folder (or pass --overwrite to replace "
-            "the output of an earlier 'python -m stimuli fit' there)") in err
+            "the output of an earlier 'eigenwalkers fit' there)") in err
     assert (fitted / "summary.json").read_bytes() == before
 
 
@@ -156,7 +156,7 @@ def test_render_space_that_is_not_npz(tmp_path, capsys):
     other = tmp_path / "axes.json"
     other.write_text("{}")
     assert main(["render", "--space", str(other), "--out", str(tmp_path / "a.png")]) == 1
-    assert "expected the .npz file that 'python -m stimuli fit' writes" in capsys.readouterr().err
+    assert "expected the .npz file that 'eigenwalkers fit' writes" in capsys.readouterr().err
 
 
 def test_fit_a_small_set_keeps_fewer_components(tmp_path, small_set_dir, caplog):

@@ -152,7 +152,7 @@ def read_schedule(path: Path | str) -> list[ScheduleRow]:
         with open_text(path) as handle:
             table = list(csv.reader(handle))
     except FileNotFoundError:
-        raise ScheduleError(path, "file not found; make one with 'python -m experiment "
+        raise ScheduleError(path, "file not found; make one with 'eigenwalkers "
                                   "schedule'") from None
     except OSError as err:
         raise ScheduleError(path, f"cannot be read ({err.strerror})") from None

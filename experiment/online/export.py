@@ -59,7 +59,7 @@ Run it
 - ?simulate=1 lets a simulated observer answer (pilot runs; its rows are marked simulated).
 
 Get the results back
-  python -m experiment import-online RESULTS... --schedule SCHEDULE --walkers SET_DIR \\
+  eigenwalkers import-online RESULTS... --schedule SCHEDULE --walkers SET_DIR \\
       [--settings TOML] --data-dir DATA_DIR
 RESULTS are JATOS result files (exported data, or the results archive) or the CSV files the page
 offered for download; --schedule, --walkers and --settings must be those of the export.
