@@ -7,7 +7,10 @@ a new folder::
     BIDS_DIR/
       dataset_description.json     Name, BIDSVersion, DatasetType "raw", GeneratedBy eigenwalkers
       README                       what the data are, and that the session CSVs are the record
-      participants.tsv, .json      participant_id (sub-<observer>), scale, n_sessions, simulated
+      participants.tsv, .json      participant_id (sub-<observer>), scale, n_sessions, simulated,
+                                   platform (lab, online)
+      stimuli/walkers/             the walker set the sessions showed: walkers.csv (the walkers'
+                                   attributes) and each walker's trajectory file, as in the set
       sub-<observer>/ses-<n>/beh/
         sub-<observer>_ses-<n>_task-<poles>_acq-view<deg>_beh.tsv    one row a trial
         sub-<observer>_ses-<n>_task-<poles>_acq-view<deg>_beh.json   the columns, the provenance
@@ -17,7 +20,14 @@ a last line torn by a crash is left out (and reported), as the analysis does. Th
 describes each column under its own name (BIDS's column-key form: ``{"rating": {"Description":
 …}}``), from the session's own sidecar or, without one, from the session format; ``TaskName`` is
 the task label, and ``TaskDescription`` the session sidecar's. Everything else that sidecar records
-(settings, schedule row, walker set, software, sittings) is kept under ``eigenwalkers``.
+(settings, schedule row, walker set, software, sittings) is kept under ``eigenwalkers``, with the
+machine's paths left out: the walker set is named by where the dataset holds it
+(``stimuli/walkers``) or, when it is not exported, by its folder's name, and a settings file by its
+file name. (The session sidecars keep what they recorded.)
+
+The walker set is the one given (``--walkers``), else the one the sidecars record if that folder is
+still there; either way its trajectories must be those every session recorded (their checksum), so
+``walker_id`` resolves to the motion that was shown. Without it the dataset has no ``stimuli/``.
 
 The session files stay the primary record: the export never changes them, and the whole dataset
 is written into a temporary folder that becomes BIDS_DIR only when complete.
@@ -29,6 +39,8 @@ import csv
 import io
 import json
 import logging
+import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +48,7 @@ from stimuli import __version__
 from stimuli.checks import FileFormatError
 from stimuli.files import read_text
 from stimuli.outputs import write_folder
+from stimuli.walkerset import WalkerSet
 
 from .formats import (
     COLUMN_DESCRIPTIONS,
@@ -62,7 +75,13 @@ PARTICIPANT_COLUMNS = {
     "n_sessions": {"Description": "Session files exported for the observer."},
     "simulated": {"Description": "true if a simulated observer answered every trial.",
                   "Levels": {"true": "simulated observer", "false": "human observer"}},
+    "platform": {"Description": "Where the observer's sessions ran (from their sidecars; n/a "
+                                "when none records it).",
+                 "Levels": {"lab": "a PsychoPy window (eigenwalkers run)",
+                            "online": "a web browser (jsPsych; eigenwalkers import-online)"}},
 }
+STIMULI = "stimuli/walkers"
+"""Where the dataset holds the walker set (BIDS's top-level ``stimuli/`` folder)."""
 
 
 class BidsExportError(FileFormatError):
@@ -116,8 +135,25 @@ def _rows(path: Path) -> tuple[list[str], list[list[str]], int | None]:
     return header, trials, (len(rows) + 1 if torn is not None else None)
 
 
-def _sidecar(path: Path, header: list[str], name: SessionName) -> tuple[dict, bool]:
-    """The BIDS sidecar of a session: its columns by name, the task, the provenance."""
+def _without_paths(document, set_name: str):
+    """A sidecar's entries with the machine's paths replaced (module docstring): every
+    ``walker_set.path`` by ``set_name``, every ``settings_file`` by its file name."""
+    if isinstance(document, list):
+        return [_without_paths(v, set_name) for v in document]
+    if not isinstance(document, dict):
+        return document
+    out = {k: _without_paths(v, set_name) for k, v in document.items()}
+    if isinstance(out.get("walker_set"), dict) and "path" in out["walker_set"]:
+        out["walker_set"] = {**out["walker_set"], "path": set_name}
+    if isinstance(out.get("settings_file"), str):
+        out["settings_file"] = Path(out["settings_file"]).name
+    return out
+
+
+def _sidecar(path: Path, header: list[str], name: SessionName,
+             stimuli: bool) -> tuple[dict, dict]:
+    """The BIDS sidecar of a session (its columns by name, the task, the provenance) and the
+    session's own sidecar document ({} without one)."""
     own = sidecar_path(path)
     document = read_sidecar_document(own) if own.exists() else {}
     described = document.get("columns") if isinstance(document.get("columns"), dict) else {}
@@ -125,11 +161,82 @@ def _sidecar(path: Path, header: list[str], name: SessionName) -> tuple[dict, bo
     for column in header:
         description = described.get(column) or COLUMN_DESCRIPTIONS.get(column)
         sidecar[column] = description or {"Description": f"Column {column!r} of the session file."}
+    if stimuli and "walker_id" in sidecar:
+        sidecar["walker_id"] = {**sidecar["walker_id"], "Description": (
+            f"{sidecar['walker_id']['Description']} Its motion is {STIMULI}/<walker_id>.csv (or "
+            f".csv.gz), its attributes the walker's row of {STIMULI}/walkers.csv.")}
     sidecar["TaskName"] = name.task
     sidecar.update({key: document[key] for key in TASK_KEYS if key in document})
     provenance = {k: v for k, v in document.items() if k != "columns" and k not in TASK_KEYS}
-    sidecar["eigenwalkers"] = {**provenance, "exported_from": path.name}
-    return sidecar, own.exists()
+    set_name = STIMULI if stimuli else Path(str(
+        (document.get("walker_set") or {}).get("path") or "walkers")).name
+    sidecar["eigenwalkers"] = {**_without_paths(provenance, set_name), "exported_from": path.name}
+    return sidecar, document
+
+
+def _recorded_sets(paths: list[Path]) -> dict[str, set[str]]:
+    """The trajectories' checksums the sessions' sidecars record, each with the folders recorded
+    for it (sessions without a readable sidecar, or without the checksum, are left out)."""
+    found: dict[str, set[str]] = {}
+    for path in paths:
+        own = sidecar_path(path)
+        try:
+            facts = read_sidecar_document(own).get("walker_set") if own.exists() else None
+        except (OSError, ValueError):
+            continue
+        if isinstance(facts, dict) and isinstance(facts.get("trajectories_sha256"), str):
+            found.setdefault(facts["trajectories_sha256"], set()).add(str(facts.get("path")))
+    return found
+
+
+def choose_walker_set(paths: list[Path], walkers: Path | str | None) -> WalkerSet | None:
+    """The walker set to export under ``stimuli/`` (module docstring), or None.
+
+    Raises
+    ------
+    ValueError
+        If ``walkers`` is given and its trajectories are not those the sessions recorded, or the
+        sessions recorded two sets.
+    """
+    from stimuli.walkerset import read_walker_set
+
+    from .formats.checksums import trajectories_sha256
+
+    recorded = _recorded_sets(paths)
+    if walkers is not None:
+        walker_set = read_walker_set(walkers)
+        digest = trajectories_sha256(walker_set)
+        other = sorted(set(recorded) - {digest})
+        if other:
+            raise ValueError(f"--walkers {walkers}: its trajectories (SHA-256 {digest[:12]}…) are "
+                             f"not those the sessions showed ({', '.join(d[:12] + '…' for d in other)}"
+                             f", recorded for {', '.join(sorted(recorded[other[0]]))}); give the "
+                             "walker set the study ran with.")
+        return walker_set
+    if len(recorded) != 1:
+        return None
+    ((digest, folders),) = recorded.items()
+    for folder in sorted(folders):
+        if Path(folder).is_dir():
+            try:
+                walker_set = read_walker_set(folder)
+            except ValueError:
+                continue
+            if trajectories_sha256(walker_set) == digest:
+                return walker_set
+    return None
+
+
+def _copy_walker_set(walker_set: WalkerSet, folder: Path) -> None:
+    """``walkers.csv`` (as it is now), each walker's trajectory file and ``latent_traits.csv``
+    when there is one, copied byte for byte."""
+    source = Path(walker_set.path)
+    folder.mkdir(parents=True)
+    names = ["walkers.csv", "walkers.csv.gz", "latent_traits.csv"]
+    names += [f"{wid}{suffix}" for wid in walker_set.ids for suffix in (".csv", ".csv.gz")]
+    for name in names:
+        if (source / name).is_file():
+            shutil.copyfile(source / name, folder / name)
 
 
 def _tsv(header: list[str], rows: list[list[str]]) -> str:
@@ -155,7 +262,8 @@ def check_bids_out(out: Path | str, data_dir: Path | str) -> Path:
 
 
 def export_bids(data_dir: Path | str, out: Path | str, *, name: str | None = None,
-                authors: list[str] | None = None) -> list[ExportedSession]:
+                authors: list[str] | None = None, walkers: Path | str | None = None,
+                report: Callable[[str], None] = logger.info) -> list[ExportedSession]:
     """Write the session files under ``data_dir`` as the BIDS dataset ``out`` (module docstring).
 
     Parameters
@@ -168,6 +276,11 @@ def export_bids(data_dir: Path | str, out: Path | str, *, name: str | None = Non
         The dataset's ``Name`` (default: "Ratings of point-light walkers (<data_dir's name>)").
     authors : list of str, optional
         Its ``Authors``, in order.
+    walkers : path-like, optional
+        The walker set the sessions showed, for ``stimuli/walkers`` (default: the folder the
+        sidecars record, if it still holds those walkers; see :func:`choose_walker_set`).
+    report : callable
+        Receives a line saying which walker set went into ``stimuli/``, or why none did.
 
     Returns
     -------
@@ -183,13 +296,17 @@ def export_bids(data_dir: Path | str, out: Path | str, *, name: str | None = Non
     """
     target = check_bids_out(out, data_dir)
     paths = find_sessions(data_dir)
+    walker_set = choose_walker_set(paths, walkers)
     exported, participants = [], {}
 
     def write(partial: Path) -> None:
+        if walker_set is not None:
+            _copy_walker_set(walker_set, partial / STIMULI)
         for path in paths:
             parsed = SessionName.parse(path.name)
             header, rows, torn = _rows(path)
-            sidecar, has_sidecar = _sidecar(path, header, parsed)
+            sidecar, document = _sidecar(path, header, parsed, walker_set is not None)
+            has_sidecar = bool(document)
             beh = partial / f"sub-{parsed.observer}" / f"ses-{parsed.session}" / "beh"
             beh.mkdir(parents=True, exist_ok=True)
             stem = path.name.removesuffix(".csv")
@@ -198,20 +315,29 @@ def export_bids(data_dir: Path | str, out: Path | str, *, name: str | None = Non
             exported.append(ExportedSession(path, target / (beh / f"{stem}.tsv").relative_to(
                 partial), parsed.observer, len(rows), torn, has_sidecar))
             entry = participants.setdefault(parsed.observer, {
-                "scales": set(), "sessions": 0, "simulated": set()})
+                "scales": set(), "sessions": 0, "simulated": set(), "platforms": set()})
             entry["scales"].add(rows[0][header.index("scale")] if rows else parsed.task)
             entry["sessions"] += 1
             entry["simulated"].update(row[header.index("simulated")] for row in rows)
+            if document:
+                entry["platforms"].add(document.get("platform") or "lab")
         _write_top_level(partial, name or f"Ratings of point-light walkers "
                                           f"({Path(data_dir).resolve().name})", authors or [],
-                         participants)
+                         participants, walker_set is not None)
 
     write_folder(target, write, what="the BIDS dataset")  # whole or not at all (stimuli.outputs)
     logger.info("Exported %d session files to %s", len(exported), target)
+    if walker_set is not None:
+        report(f"{target / STIMULI}: the walker set {walker_set.path} ({len(walker_set)} walkers: "
+               "walkers.csv and the trajectories), which every session's sidecar records")
+    else:
+        report(f"no {STIMULI} folder: the sidecars' walker set is not there (or they record none, "
+               "or two); give --walkers SET_DIR to export the set the sessions showed")
     return exported
 
 
-def _write_top_level(folder: Path, name: str, authors: list[str], participants: dict) -> None:
+def _write_top_level(folder: Path, name: str, authors: list[str], participants: dict,
+                     stimuli: bool) -> None:
     description = {
         "Name": name,
         "BIDSVersion": BIDS_VERSION,
@@ -230,7 +356,7 @@ def _write_top_level(folder: Path, name: str, authors: list[str], participants: 
         rows.append([f"sub-{observer}", ",".join(sorted(entry["scales"])),
                      str(entry["sessions"]),
                      "true" if simulated == {"true"} else "false" if simulated == {"false"}
-                     else MISSING])
+                     else MISSING, ",".join(sorted(entry["platforms"])) or MISSING])
     (folder / "participants.tsv").write_text(_tsv(list(PARTICIPANT_COLUMNS), rows),
                                              encoding="utf-8")
     (folder / "participants.json").write_text(_json(PARTICIPANT_COLUMNS), encoding="utf-8")
@@ -239,6 +365,9 @@ def _write_top_level(folder: Path, name: str, authors: list[str], participants: 
         "collected with eigenwalkers (Troje's eigenwalker method; Troje 2002). Each beh/ file is\n"
         "one session: one row a trial, rating 1 (leftmost button) to n (rightmost), n/a when no\n"
         "response was given; its JSON sidecar describes every column and keeps the session's\n"
-        "settings, schedule row, walker set and software under 'eigenwalkers'.\n\n"
+        "settings, schedule row, walker set and software under 'eigenwalkers'.\n"
+        + (f"{STIMULI}/ holds the walkers shown: walkers.csv (their attributes) and one\n"
+           "trajectory file per walker_id (time_s and the 15 joints in mm).\n" if stimuli else "")
+        + "\n"
         f"This dataset is a copy made by eigenwalkers {__version__} (export-bids) of the session\n"
         "CSV files, which are the primary record of the study.\n", encoding="utf-8")

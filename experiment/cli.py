@@ -180,11 +180,15 @@ def cmd_settings(args: argparse.Namespace) -> int:
 def cmd_export_bids(args: argparse.Namespace) -> int:
     from .bids import export_bids
 
-    sessions = export_bids(args.data_dir, args.out, name=args.name, authors=args.author)
+    notes: list[str] = []
+    sessions = export_bids(args.data_dir, args.out, name=args.name, authors=args.author,
+                           walkers=args.walkers, report=notes.append)
     observers = {s.observer for s in sessions}
     print(f"wrote {args.out}: {len(sessions)} session(s) of {len(observers)} observer(s), "
           f"{sum(s.n_trials for s in sessions)} trials, as BIDS behavioural data "
           f"(dataset_description.json, participants.tsv, sub-*/ses-*/beh/*_beh.tsv and .json)")
+    for line in notes:
+        print(line)
     for session in sessions:
         if session.torn_line is not None:
             print(f"torn line: {session.source}, line {session.torn_line}: incomplete (a crash "
@@ -360,8 +364,9 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
         "export-bids", help="copy a study's session files as a BIDS dataset",
         description="Write every session file under DATA_DIR as BIDS behavioural data into a new "
                     "folder: sub-*/ses-*/beh/*_beh.tsv (n/a for empty cells) with JSON sidecars "
-                    "that describe each column, participants.tsv, dataset_description.json and a "
-                    "README. The session files are not changed; they stay the primary record.")
+                    "that describe each column, participants.tsv, dataset_description.json, a "
+                    "README and the walker set under stimuli/walkers. The session files are not "
+                    "changed; they stay the primary record.")
     bids.add_argument("data_dir", metavar="DATA_DIR", help="the study's data folder (--data-dir "
                                                            "of 'run')")
     bids.add_argument("--out", required=True, metavar="BIDS_DIR",
@@ -370,6 +375,10 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                       help="the dataset's name (default: 'Ratings of point-light walkers (DATA_DIR)')")
     bids.add_argument("--author", action="append", metavar="NAME",
                       help="an author of the dataset (repeat for each, in order)")
+    bids.add_argument("--walkers", metavar="SET_DIR",
+                      help="the walker set the sessions showed, copied to stimuli/walkers so that "
+                           "walker_id resolves (default: the folder the sidecars record, if it "
+                           "still holds those walkers)")
     bids.set_defaults(func=cmd_export_bids)
     return parser
 

@@ -120,13 +120,81 @@ def test_participants_and_the_dataset_description(exported):
     assert participants.to_dict("list") == {
         "participant_id": ["sub-01", "sub-02", "sub-03"],
         "scale": ["happy:sad", "nervous:relaxed", "happy:sad"],
-        "n_sessions": ["3", "3", "3"], "simulated": ["true", "true", "true"]}
+        "n_sessions": ["3", "3", "3"], "simulated": ["true", "true", "true"],
+        "platform": ["lab", "lab", "lab"]}
     assert set(json.loads((out / "participants.json").read_text())) == set(participants)
     description = json.loads((out / "dataset_description.json").read_text())
     assert description["BIDSVersion"] == "1.9.0" and description["DatasetType"] == "raw"
     assert description["Authors"] == ["A. Lab", "B. Lab"]
     assert description["GeneratedBy"][0]["Name"] == "eigenwalkers"
     assert "primary record" in (out / "README").read_text()
+
+
+def test_the_sidecars_name_the_set_not_the_machine(study, exported):
+    """The raw sidecars record the walker set's absolute folder; the export names where the
+    dataset holds it, and a settings file by its name (the session sidecars are not changed)."""
+    out, sessions, _ = exported
+    machine = str(study)
+    for session in sessions:
+        text = session.target.with_suffix(".json").read_text(encoding="utf-8")
+        assert machine not in text
+        if session.has_sidecar:
+            provenance = json.loads(text)["eigenwalkers"]
+            assert provenance["walker_set"]["path"] == "stimuli/walkers"
+            assert {s["walker_set"]["path"] for s in provenance["sittings"]} == {"stimuli/walkers"}
+            assert provenance["settings_file"] == "lab.toml"
+            assert machine in session.source.with_suffix(".json").read_text()  # as recorded
+
+
+def test_the_walker_set_goes_to_stimuli_so_walker_ids_resolve(study, exported):
+    out, sessions, _ = exported
+    stimuli = out / "stimuli" / "walkers"
+    assert (stimuli / "walkers.csv").read_bytes() == (study / "walkers" / "walkers.csv").read_bytes()
+    assert _digests(stimuli) == _digests(study / "walkers")
+    for session in sessions:
+        table = pd.read_csv(session.target, sep="\t", na_values=MISSING, keep_default_na=False,
+                            dtype={"walker_id": str})
+        assert all((stimuli / f"{w}.csv").is_file() for w in table["walker_id"])
+        sidecar = json.loads(session.target.with_suffix(".json").read_text(encoding="utf-8"))
+        assert "stimuli/walkers/walkers.csv" in sidecar["walker_id"]["Description"]
+    assert "stimuli/walkers/ holds the walkers shown" in (out / "README").read_text()
+
+
+def test_the_walker_set_must_be_the_one_the_sessions_showed(study, tmp_path, capsys):
+    other = tmp_path / "other"
+    write_walker_set(example_walker_set(10, seed=3), other)
+    assert main(["export-bids", str(study / "data"), "--out", str(tmp_path / "b1"), "--walkers",
+                 str(other)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --walkers {other}: its trajectories (SHA-256 ") and \
+        "are not those the sessions showed" in err and "give the walker set the study ran with" in err
+    assert not (tmp_path / "b1").exists()
+    # the sidecars' set moved away: no stimuli/ unless --walkers gives it
+    moved = tmp_path / "study"
+    shutil.copytree(study / "data", moved / "data")
+    shutil.copytree(study / "walkers", moved / "walkers-copy")
+    for path in (moved / "data").rglob("*_beh.json"):  # as if recorded on another machine
+        document = json.loads(path.read_text())
+        document["walker_set"]["path"] = str(tmp_path / "gone")
+        path.write_text(json.dumps(document))
+    assert main(["export-bids", str(moved / "data"), "--out", str(tmp_path / "b2")]) == 0
+    assert "no stimuli/walkers folder: the sidecars' walker set is not there" in \
+        capsys.readouterr().out
+    assert not (tmp_path / "b2" / "stimuli").exists()
+    assert main(["export-bids", str(moved / "data"), "--out", str(tmp_path / "b3"), "--walkers",
+                 str(moved / "walkers-copy")]) == 0
+    assert "b3/stimuli/walkers: the walker set " in capsys.readouterr().out
+    assert (tmp_path / "b3" / "stimuli" / "walkers" / "walkers.csv").is_file()
+
+
+def test_an_online_session_is_on_the_online_platform(study, tmp_path):
+    data = tmp_path / "data"
+    shutil.copytree(study / "data" / "sub-01", data / "sub-01")
+    (first, *_) = sorted((data / "sub-01").glob("*_beh.json"))
+    first.write_text(json.dumps({**json.loads(first.read_text()), "platform": "online"}))
+    export_bids(data, tmp_path / "bids")
+    participants = pd.read_csv(tmp_path / "bids" / "participants.tsv", sep="\t", dtype=str)
+    assert participants["platform"].tolist() == ["lab,online"]
 
 
 def test_the_bids_validator_finds_no_error(exported):
@@ -143,8 +211,10 @@ def test_the_bids_validator_finds_no_error(exported):
     errors = [(e["key"], e["reason"]) for e in report["issues"]["errors"]]
     assert errors == []
     warnings = {w["key"] for w in report["issues"]["warnings"]}
-    # sessions differ between observers by design (scale, viewpoint order): nothing else warns
-    assert warnings <= {"INCONSISTENT_SUBJECTS"}, warnings
+    # sessions differ between observers by design (scale, viewpoint order), and the validator
+    # counts a file of stimuli/ as used only when an events.tsv's stim_file names it (a
+    # behavioural dataset has no events.tsv): nothing else warns
+    assert warnings <= {"INCONSISTENT_SUBJECTS", "UNUSED_STIMULUS"}, warnings
 
 
 def test_the_command_prints_what_it_did(study, tmp_path, capsys):
@@ -152,6 +222,8 @@ def test_the_command_prints_what_it_did(study, tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith(f"wrote {tmp_path / 'bids'}: 9 session(s) of 3 observer(s), ")
     assert "torn line: " in out and ", left out" in out and "no sidecar: " in out
+    assert f"{tmp_path / 'bids' / 'stimuli' / 'walkers'}: the walker set {study / 'walkers'} " \
+           "(10 walkers: walkers.csv and the trajectories)" in out
     assert "stay the primary record; nothing there changed" in out
 
 
