@@ -48,16 +48,18 @@ def check_data_dir(path: Path, inputs=()) -> None:
                            "folder.")
 
 
-def window_display(settings, walker_set, simulated: bool, profile=None):
+def window_display(settings, walker_set, simulated: bool, profile=None, on_event=None):
     """Open the PsychoPy window display (``profile``: the --monitor profile the settings' monitor
-    came from); without a display, a CommandError that says what to do."""
+    came from; ``on_event``: its hook, e.g. the screenshots'); without a display, a CommandError
+    that says what to do."""
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise CommandError(f"Cannot open the PsychoPy window: no display (DISPLAY is not set). "
                            f"{NO_DISPLAY_HINT}")
     try:
         from .window import WindowDisplay  # imports PsychoPy, which connects to the display
 
-        return WindowDisplay(settings, walker_set, simulated=simulated, profile=profile)
+        return WindowDisplay(settings, walker_set, simulated=simulated, profile=profile,
+                             on_event=on_event)
     except ImportError as err:
         raise CommandError(f"Cannot open the PsychoPy window: {err}. {install_hint()}.") from None
     except Exception as err:
@@ -65,6 +67,18 @@ def window_display(settings, walker_set, simulated: bool, profile=None):
             raise
         raise CommandError(f"Cannot open the PsychoPy window: no display (cannot connect to the "
                            f"display {os.environ.get('DISPLAY')!r}). {NO_DISPLAY_HINT}") from None
+
+
+def trial_list(text: str) -> tuple[int, ...]:
+    """An argparse type: trial numbers ≥ 1, comma-separated ('1,5')."""
+    try:
+        numbers = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        numbers = ()
+    if not numbers or min(numbers) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of trial numbers (whole "
+                                         "numbers from 1, comma-separated, e.g. '1,5')")
+    return numbers
 
 
 def cmd_schedule(args: argparse.Namespace) -> int:
@@ -93,6 +107,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.no_window and not args.simulate:
         raise CommandError("--no-window runs without a screen, so nobody could answer: use it "
                            "together with --simulate.")
+    if args.no_window and args.screenshot is not None:
+        raise CommandError("--screenshot saves pictures of the window, and --no-window has none: "
+                           "leave out --no-window (a pilot under Xvfb: xvfb-run -a -s '-screen 0 "
+                           "WIDTHxHEIGHTx24' …).")
     if args.observer is not None:
         check_bids_label("observer id", args.observer)
     elif args.no_window:
@@ -103,6 +121,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                            f"without a display (DISPLAY is not set). {NO_DISPLAY_HINT}")
     data_dir = Path(args.data_dir)
     check_data_dir(data_dir, (args.walkers, args.schedule, args.settings))
+    if args.screenshot is not None:
+        check_not_an_input(args.screenshot, (args.walkers, args.schedule, args.settings,
+                                             args.data_dir), flag="--screenshot", folder=True)
     settings = load_settings(args.settings)
     profile = None
     if args.monitor is not None:
@@ -140,8 +161,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         def make_display():
             return HeadlessDisplay(settings)
     else:
+        hook, shots = None, []
+        if args.screenshot is not None:
+            from .screenshots import check_screenshot_dir, screenshot_hook
+
+            hook = screenshot_hook(check_screenshot_dir(args.screenshot), args.observer,
+                                   args.screenshot_trials, shots)
+
         def make_display():
-            return window_display(settings, walker_set, args.simulate, profile)
+            return window_display(settings, walker_set, args.simulate, profile, hook)
 
     started = time.monotonic()
     results = run_observer(schedule, args.observer, walker_set, args.walkers, data_dir, settings,
@@ -151,6 +179,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     done = sum(r.status == "complete" for r in results)
     print(f"observer {args.observer}: {done} session(s) finished in this run"
           f"{', stopped early' if stopped else ''} ({time.monotonic() - started:.1f} s)")
+    if args.screenshot is not None and not args.no_window:
+        print(f"{len(shots)} screenshot(s) in {args.screenshot}"
+              + (f": {', '.join(p.name for p in shots[:4])}{', …' if len(shots) > 4 else ''}"
+                 if shots else ""))
     return 0
 
 
@@ -305,6 +337,12 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
     run.add_argument("--monitor", metavar="NAME",
                      help="use the monitor saved as NAME in PsychoPy's Monitor Center (its width, "
                           "distance and pixels replace the [monitor] defaults)")
+    run.add_argument("--screenshot", metavar="DIR",
+                     help="save PNG pictures of the window into DIR (new or empty): each "
+                          "sitting's instruction screen and the first walker frame of the trials "
+                          "--screenshot-trials names")
+    run.add_argument("--screenshot-trials", type=trial_list, default=(1,), metavar="LIST",
+                     help="with --screenshot: the trials to save, e.g. '1,5' (default 1)")
     run.set_defaults(func=cmd_run)
 
     settings = commands.add_parser(

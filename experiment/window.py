@@ -235,6 +235,9 @@ class WindowDisplay:
             logger.warning("Could not raise the process priority (PsychoPy's core.rush needs the "
                            "permission to); frames may be dropped when the machine is busy.")
         self.screen: TrialScreen | None = None
+        self.session: int | None = None
+        """The session being run (set by :meth:`begin_session`)."""
+        self._message_stim = None
         self.zero_s = 0.0
         self._log = None
 
@@ -265,6 +268,7 @@ class WindowDisplay:
     def begin_session(self, plan: SessionPlan, log_path: Path) -> None:
         self.screen = TrialScreen(self.win, self.settings, plan.row.left_label,
                                   plan.row.right_label, FONT, self._font_files())
+        self.session = plan.row.session
         self.zero_s = float(self.clock())
         self.end_session()
         self._log = psychopy_logging.LogFile(str(log_path), level=psychopy_logging.EXP,
@@ -330,6 +334,16 @@ class WindowDisplay:
         self.win.clearBuffer()
         return image
 
+    def message_screenshot(self):
+        """The message being shown (instructions, break), as a PIL image; from an ``on_event``
+        hook. Drawn again into the back buffer and read, as :meth:`screenshot` (reading the
+        front buffer gives black under Xvfb)."""
+        self._message_stim.draw()
+        image = self.win.getMovieFrame(buffer="back")
+        self.win.movieFrames.clear()
+        self.win.clearBuffer()
+        return image
+
     # -- helpers ------------------------------------------------------------------------------
     def _flip(self) -> float:
         """Flip, then deliver the input events that came while the flip waited.
@@ -364,6 +378,7 @@ class WindowDisplay:
         self.input.space = False
         stim.draw()
         shown = self.pacer.start()
+        self._message_stim = stim
         self._event(name, info)
         while True:
             if self.input.escape:

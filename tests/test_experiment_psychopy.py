@@ -405,3 +405,44 @@ def test_cancel_in_the_dialog_runs_nothing(study, tmp_path, lab_script):
     assert err == "Cancelled in the observer dialog; nothing was run.\n", err
     assert process.returncode == 1 and out == ""
     assert not (tmp_path / "data").exists()
+
+
+# ----------------------------------------------------------------------------------------------
+# Screenshots of a pilot's window
+
+@pytest.mark.window
+def test_screenshot_saves_the_instructions_and_the_chosen_trials(study, tmp_path):
+    """A simulated observer passes the instructions in under a second, so a grab from outside
+    catches a blank frame; --screenshot saves what the window showed, from inside it."""
+    import numpy as np
+    from PIL import Image
+
+    home = tmp_path / "home"
+    settings = write_toml(tmp_path / "window.toml", WINDOW)
+    shots = tmp_path / "shots"
+    result = _run(study, tmp_path / "data", "--settings", str(settings), "--session", "2",
+                  "--screenshot", str(shots), "--screenshot-trials", "1,3", home=home,
+                  flags=("--simulate",))
+    assert result.returncode == 0, result.stderr
+    names = ["sub-01_ses-2_instructions.png", "sub-01_ses-2_trial-001.png",
+             "sub-01_ses-2_trial-003.png"]
+    assert sorted(p.name for p in shots.iterdir()) == names
+    assert f"3 screenshot(s) in {shots}: {', '.join(names)}" in result.stdout
+    for name in names:
+        grey = np.asarray(Image.open(shots / name).convert("L"), dtype=float)
+        assert grey.shape == (768, 1024)  # the window, not the screen
+        assert (grey > 128).sum() > 50, name  # text, or dots and labels: not a black frame
+    # a folder with files is refused before anything runs; so is --screenshot without a window
+    result = _run(study, tmp_path / "data2", "--settings", str(settings), "--screenshot",
+                  str(shots), home=home, flags=("--simulate",))
+    assert result.returncode == 1
+    assert f"error: --screenshot {shots} is not empty; screenshots go into a new or empty " \
+           "folder." in result.stderr
+    assert not (tmp_path / "data2").exists()
+    result = _run(study, tmp_path / "data2", "--screenshot", str(tmp_path / "s2"), home=home)
+    assert result.returncode == 1 and "--screenshot saves pictures of the window, and " \
+                                      "--no-window has none" in result.stderr
+    result = _run(study, tmp_path / "data2", "--screenshot", "s", "--screenshot-trials", "0,2",
+                  home=home, flags=("--simulate",))
+    assert result.returncode == 2 and "argument --screenshot-trials: '0,2' is not a list of " \
+                                      "trial numbers (whole numbers from 1" in result.stderr

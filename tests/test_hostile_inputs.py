@@ -402,6 +402,12 @@ CASES = [
          ["settings.toml", "colour"],
          write_file("settings.toml", "[screen]\ncolour = 3\n")),
 
+    # --- experiment settings
+    Case("settings-exists", ["experiment", "settings", "--out", "settings.toml"],
+         ["settings.toml already exists; a settings file is never overwritten"]),
+    Case("settings-out-in-missing-folder", ["experiment", "settings", "--out", "no/such/s.toml"],
+         ["--out no/such/s.toml: the folder", "does not exist"]),
+
     # --- experiment export-bids
     Case("bids-no-data-dir", ["experiment", "export-bids", "nowhere", "--out", "bids"],
          ["DATA_DIR nowhere: no such folder"]),
