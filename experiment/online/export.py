@@ -63,6 +63,8 @@ Get the results back
       [--settings TOML] --data-dir DATA_DIR
 RESULTS are JATOS result files (exported data, or the results archive) or the CSV files the page
 offered for download; --schedule, --walkers and --settings must be those of the export.
+Import again into the same DATA_DIR as results pile up: sessions imported before are skipped,
+those with more trials now are continued, and one that differs from its file is refused.
 """
 
 
