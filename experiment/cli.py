@@ -15,6 +15,7 @@ from stimuli.outputs import check_not_an_input, check_output_file
 from stimuli.walkerset import WalkerSetError, read_walker_set
 
 from .datafile import DataFileError
+from .extras import install_hint
 from .formats.labels import check_bids_label, parse_scales
 from .formats.schedule import ScheduleError, read_schedule, write_schedule
 from .observer import TraitError
@@ -22,7 +23,7 @@ from .runner import RunError, observer_rows, run_observer
 from .schedule import MAX_OBSERVERS, balance_notes, balance_table, make_schedule
 from .settings import SettingsError, load_settings
 
-NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a python -m experiment "
+NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a eigenwalkers "
                    "run …), or let a simulated observer answer without a window (--simulate "
                    "--no-window).")
 
@@ -47,24 +48,37 @@ def check_data_dir(path: Path, inputs=()) -> None:
                            "folder.")
 
 
-def window_display(settings, walker_set, simulated: bool, profile=None):
+def window_display(settings, walker_set, simulated: bool, profile=None, on_event=None):
     """Open the PsychoPy window display (``profile``: the --monitor profile the settings' monitor
-    came from); without a display, a CommandError that says what to do."""
+    came from; ``on_event``: its hook, e.g. the screenshots'); without a display, a CommandError
+    that says what to do."""
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise CommandError(f"Cannot open the PsychoPy window: no display (DISPLAY is not set). "
                            f"{NO_DISPLAY_HINT}")
     try:
         from .window import WindowDisplay  # imports PsychoPy, which connects to the display
 
-        return WindowDisplay(settings, walker_set, simulated=simulated, profile=profile)
+        return WindowDisplay(settings, walker_set, simulated=simulated, profile=profile,
+                             on_event=on_event)
     except ImportError as err:
-        raise CommandError(f"Cannot open the PsychoPy window: {err}. Install the experiment's "
-                           "dependencies (pip install -e '.[experiment]').") from None
+        raise CommandError(f"Cannot open the PsychoPy window: {err}. {install_hint()}.") from None
     except Exception as err:
         if type(err).__name__ != "NoSuchDisplayException":  # pyglet's; its module varies
             raise
         raise CommandError(f"Cannot open the PsychoPy window: no display (cannot connect to the "
                            f"display {os.environ.get('DISPLAY')!r}). {NO_DISPLAY_HINT}") from None
+
+
+def trial_list(text: str) -> tuple[int, ...]:
+    """An argparse type: trial numbers ≥ 1, comma-separated ('1,5')."""
+    try:
+        numbers = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        numbers = ()
+    if not numbers or min(numbers) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of trial numbers (whole "
+                                         "numbers from 1, comma-separated, e.g. '1,5')")
+    return numbers
 
 
 def cmd_schedule(args: argparse.Namespace) -> int:
@@ -93,6 +107,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.no_window and not args.simulate:
         raise CommandError("--no-window runs without a screen, so nobody could answer: use it "
                            "together with --simulate.")
+    if args.no_window and args.screenshot is not None:
+        raise CommandError("--screenshot saves pictures of the window, and --no-window has none: "
+                           "leave out --no-window (a pilot under Xvfb: xvfb-run -a -s '-screen 0 "
+                           "WIDTHxHEIGHTx24' …).")
     if args.observer is not None:
         check_bids_label("observer id", args.observer)
     elif args.no_window:
@@ -103,6 +121,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                            f"without a display (DISPLAY is not set). {NO_DISPLAY_HINT}")
     data_dir = Path(args.data_dir)
     check_data_dir(data_dir, (args.walkers, args.schedule, args.settings))
+    if args.screenshot is not None:
+        check_not_an_input(args.screenshot, (args.walkers, args.schedule, args.settings,
+                                             args.data_dir), flag="--screenshot", folder=True)
     settings = load_settings(args.settings)
     profile = None
     if args.monitor is not None:
@@ -140,8 +161,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         def make_display():
             return HeadlessDisplay(settings)
     else:
+        hook, shots = None, []
+        if args.screenshot is not None:
+            from .screenshots import check_screenshot_dir, screenshot_hook
+
+            hook = screenshot_hook(check_screenshot_dir(args.screenshot), args.observer,
+                                   args.screenshot_trials, shots)
+
         def make_display():
-            return window_display(settings, walker_set, args.simulate, profile)
+            return window_display(settings, walker_set, args.simulate, profile, hook)
 
     started = time.monotonic()
     results = run_observer(schedule, args.observer, walker_set, args.walkers, data_dir, settings,
@@ -151,17 +179,48 @@ def cmd_run(args: argparse.Namespace) -> int:
     done = sum(r.status == "complete" for r in results)
     print(f"observer {args.observer}: {done} session(s) finished in this run"
           f"{', stopped early' if stopped else ''} ({time.monotonic() - started:.1f} s)")
+    if args.screenshot is not None and not args.no_window:
+        print(f"{len(shots)} screenshot(s) in {args.screenshot}"
+              + (f": {', '.join(p.name for p in shots[:4])}{', …' if len(shots) > 4 else ''}"
+                 if shots else ""))
+    return 0
+
+
+def cmd_settings(args: argparse.Namespace) -> int:
+    from stimuli.files import write_text
+
+    from .settings import DEFAULT_SETTINGS_PATH
+
+    text = DEFAULT_SETTINGS_PATH.read_text(encoding="utf-8")
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.out)
+    check_output_file(out, kind="a settings file", make_folder=False)
+    try:
+        write_text(out, text)
+    except FileExistsError:
+        raise
+    except OSError as err:
+        raise CommandError(f"--out {out}: cannot write the settings file ({err.strerror}).") from None
+    print(f"wrote {out}: every setting with its default and what it means. Keep the keys you "
+          f"change (describe the lab's [monitor]), delete the others, and give it to schedule, "
+          f"run and export-online as --settings {out}.")
     return 0
 
 
 def cmd_export_bids(args: argparse.Namespace) -> int:
     from .bids import export_bids
 
-    sessions = export_bids(args.data_dir, args.out, name=args.name, authors=args.author)
+    notes: list[str] = []
+    sessions = export_bids(args.data_dir, args.out, name=args.name, authors=args.author,
+                           walkers=args.walkers, report=notes.append)
     observers = {s.observer for s in sessions}
     print(f"wrote {args.out}: {len(sessions)} session(s) of {len(observers)} observer(s), "
           f"{sum(s.n_trials for s in sessions)} trials, as BIDS behavioural data "
           f"(dataset_description.json, participants.tsv, sub-*/ses-*/beh/*_beh.tsv and .json)")
+    for line in notes:
+        print(line)
     for session in sessions:
         if session.torn_line is not None:
             print(f"torn line: {session.source}, line {session.torn_line}: incomplete (a crash "
@@ -261,7 +320,7 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "and screen settings may change); complete sessions are skipped. Escape stops "
                     "cleanly.")
     run.add_argument("--schedule", required=True, metavar="CSV",
-                     help="the study's schedule (from 'python -m experiment schedule'): the "
+                     help="the study's schedule (from 'eigenwalkers schedule'): the "
                           "observer's rows give the sessions' scales, viewpoints and seeds")
     run.add_argument("--observer", metavar="ID",
                      help="observer id (e.g. 01); without it PsychoPy's dialog asks for the "
@@ -279,7 +338,23 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
     run.add_argument("--monitor", metavar="NAME",
                      help="use the monitor saved as NAME in PsychoPy's Monitor Center (its width, "
                           "distance and pixels replace the [monitor] defaults)")
+    run.add_argument("--screenshot", metavar="DIR",
+                     help="save PNG pictures of the window into DIR (new or empty): each "
+                          "sitting's instruction screen and the first walker frame of the trials "
+                          "--screenshot-trials names")
+    run.add_argument("--screenshot-trials", type=trial_list, default=(1,), metavar="LIST",
+                     help="with --screenshot: the trials to save, e.g. '1,5' (default 1)")
     run.set_defaults(func=cmd_run)
+
+    settings = commands.add_parser(
+        "settings", help="write the default settings file, every key documented",
+        description="Write the session settings with their defaults and what each key means (the "
+                    "package's default_settings.toml), as a start for the lab's own file: keep "
+                    "the keys you change and give the file to schedule, run and export-online "
+                    "with --settings.")
+    settings.add_argument("--out", metavar="TOML",
+                          help="new settings file (default: print it)")
+    settings.set_defaults(func=cmd_settings)
 
     export = commands.add_parser(
         "export-online", help="write the study as a jsPsych web page (a static folder)",
@@ -289,7 +364,7 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "[online] settings say how degrees become pixels (virtual chinrest or a fixed "
                     "px_per_deg). Its README.txt says how to run it and get the results back.")
     export.add_argument("--schedule", required=True, metavar="CSV",
-                        help="the schedule (python -m experiment schedule): its observers and "
+                        help="the schedule (eigenwalkers schedule): its observers and "
                              "sessions")
     export.add_argument("--walkers", required=True, metavar="SET_DIR", help="walker set folder")
     export.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder")
@@ -309,8 +384,10 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                     "write each session as the lab does: a session CSV and its JSON sidecar under "
                     "DATA_DIR/sub-<observer>/, with platform 'online' and the observer's screen as "
                     "measured. The results are checked against the export's schedule, walker set "
-                    "and settings (give the same --schedule, --walkers and --settings). A session "
-                    "file that exists is never overwritten.")
+                    "and settings (give the same --schedule, --walkers and --settings). Import "
+                    "again as results pile up: a session imported before is skipped, one that "
+                    "has more trials now is continued (appended, as run resumes), one that "
+                    "differs is refused; a session file is never overwritten.")
     imp.add_argument("results", nargs="+", metavar="RESULTS",
                      help="JATOS result data (.txt), a JATOS results archive (.zip/.jrzip), or a "
                           "downloaded .csv")
@@ -326,8 +403,9 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
         "export-bids", help="copy a study's session files as a BIDS dataset",
         description="Write every session file under DATA_DIR as BIDS behavioural data into a new "
                     "folder: sub-*/ses-*/beh/*_beh.tsv (n/a for empty cells) with JSON sidecars "
-                    "that describe each column, participants.tsv, dataset_description.json and a "
-                    "README. The session files are not changed; they stay the primary record.")
+                    "that describe each column, participants.tsv, dataset_description.json, a "
+                    "README and the walker set under stimuli/walkers. The session files are not "
+                    "changed; they stay the primary record.")
     bids.add_argument("data_dir", metavar="DATA_DIR", help="the study's data folder (--data-dir "
                                                            "of 'run')")
     bids.add_argument("--out", required=True, metavar="BIDS_DIR",
@@ -336,6 +414,10 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
                       help="the dataset's name (default: 'Ratings of point-light walkers (DATA_DIR)')")
     bids.add_argument("--author", action="append", metavar="NAME",
                       help="an author of the dataset (repeat for each, in order)")
+    bids.add_argument("--walkers", metavar="SET_DIR",
+                      help="the walker set the sessions showed, copied to stimuli/walkers so that "
+                           "walker_id resolves (default: the folder the sidecars record, if it "
+                           "still holds those walkers)")
     bids.set_defaults(func=cmd_export_bids)
     return parser
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import pytest
 from experiment_support import make_schedule_file, make_walker_folder, read_rows, write_toml
 
 from experiment.cli import main
+from experiment.extras import install_command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -161,16 +163,28 @@ def test_without_psychopy_monitor_and_the_dialog_say_what_to_install(study, tmp_
               str(tmp_path / "data")]
     assert main([*common, "--observer", "01", "--simulate", "--no-window", "--monitor",
                  "lab3"]) == 1
+    # the command installs into this interpreter, from this checkout
+    install = (f"Install the experiment's extra (PsychoPy; about 1 GB, 2-3 minutes): "
+               f"{sys.executable} -m pip install -e '{Path(__file__).resolve().parents[1]}"
+               "[experiment]'")
+    assert install_command().startswith(f"{shlex.quote(sys.executable)} -m pip install -e ")
     assert capsys.readouterr().err == (
         "error: --monitor 'lab3': PsychoPy's Monitor Center profiles need PsychoPy, which is not "
-        "installed (install the experiment's extra: python -m pip install '.[experiment]'), or "
-        "describe the screen in the settings file's [monitor] section instead.\n")
+        f"installed. {install}; or describe the screen in the settings file's [monitor] "
+        "section instead.\n")
     assert main(common) == 1
     assert capsys.readouterr().err == (
-        "error: PsychoPy's observer dialog needs PsychoPy, which is not installed (install the "
-        "experiment's extra: python -m pip install '.[experiment]'). Or give the observer on the "
-        "command line: --observer ID (and --session K).\n")
+        f"error: PsychoPy's observer dialog needs PsychoPy, which is not installed. {install}. "
+        "Or give the observer on the command line: --observer ID (and --session K).\n")
+    monkeypatch.setitem(sys.modules, "experiment.window", None)  # even if imported before
+    assert main([*common, "--observer", "01", "--simulate"]) == 1  # the window
+    err = capsys.readouterr().err
+    assert err.startswith("error: Cannot open the PsychoPy window: import of ") and \
+        err.endswith(f"halted; None in sys.modules. {install}.\n")
     assert not (tmp_path / "data").exists()
+    monkeypatch.setattr("experiment.extras.is_checkout", lambda: False)  # from a wheel
+    assert install_command() == f"{shlex.quote(sys.executable)} -m pip install " \
+                                "'eigenwalkers[experiment]'"
 
 
 @pytest.mark.window
@@ -391,3 +405,44 @@ def test_cancel_in_the_dialog_runs_nothing(study, tmp_path, lab_script):
     assert err == "Cancelled in the observer dialog; nothing was run.\n", err
     assert process.returncode == 1 and out == ""
     assert not (tmp_path / "data").exists()
+
+
+# ----------------------------------------------------------------------------------------------
+# Screenshots of a pilot's window
+
+@pytest.mark.window
+def test_screenshot_saves_the_instructions_and_the_chosen_trials(study, tmp_path):
+    """A simulated observer passes the instructions in under a second, so a grab from outside
+    catches a blank frame; --screenshot saves what the window showed, from inside it."""
+    import numpy as np
+    from PIL import Image
+
+    home = tmp_path / "home"
+    settings = write_toml(tmp_path / "window.toml", WINDOW)
+    shots = tmp_path / "shots"
+    result = _run(study, tmp_path / "data", "--settings", str(settings), "--session", "2",
+                  "--screenshot", str(shots), "--screenshot-trials", "1,3", home=home,
+                  flags=("--simulate",))
+    assert result.returncode == 0, result.stderr
+    names = ["sub-01_ses-2_instructions.png", "sub-01_ses-2_trial-001.png",
+             "sub-01_ses-2_trial-003.png"]
+    assert sorted(p.name for p in shots.iterdir()) == names
+    assert f"3 screenshot(s) in {shots}: {', '.join(names)}" in result.stdout
+    for name in names:
+        grey = np.asarray(Image.open(shots / name).convert("L"), dtype=float)
+        assert grey.shape == (768, 1024)  # the window, not the screen
+        assert (grey > 128).sum() > 50, name  # text, or dots and labels: not a black frame
+    # a folder with files is refused before anything runs; so is --screenshot without a window
+    result = _run(study, tmp_path / "data2", "--settings", str(settings), "--screenshot",
+                  str(shots), home=home, flags=("--simulate",))
+    assert result.returncode == 1
+    assert f"error: --screenshot {shots} is not empty; screenshots go into a new or empty " \
+           "folder." in result.stderr
+    assert not (tmp_path / "data2").exists()
+    result = _run(study, tmp_path / "data2", "--screenshot", str(tmp_path / "s2"), home=home)
+    assert result.returncode == 1 and "--screenshot saves pictures of the window, and " \
+                                      "--no-window has none" in result.stderr
+    result = _run(study, tmp_path / "data2", "--screenshot", "s", "--screenshot-trials", "0,2",
+                  home=home, flags=("--simulate",))
+    assert result.returncode == 2 and "argument --screenshot-trials: '0,2' is not a list of " \
+                                      "trial numbers (whole numbers from 1" in result.stderr
