@@ -43,11 +43,11 @@ NEGATIVE_R = (
 
 def largest_safe_k(n_walkers: int, n_groups: int | None = None) -> int:
     """The largest number of eigenwalkers the overfitting rule (see the module) allows:
-    ⌊n / 3⌋, and at most G − 2 with G groups; at least 1."""
+    ⌊n / 3⌋, and at most G − 2 with G groups (0 or less: no number is safe)."""
     k = n_walkers // 3
     if n_groups is not None:
         k = min(k, n_groups - 2)
-    return max(k, 1)
+    return k
 
 
 def overfitting_warning(n_components: int, n_walkers: int, n_groups: int | None = None,
@@ -63,11 +63,14 @@ def overfitting_warning(n_components: int, n_walkers: int, n_groups: int | None 
     if n_groups is not None and n_components > n_groups - 2:
         against.append(f"{n_groups} independent {column or 'group'}s (the rule: k ≤ groups − 2 "
                        f"= {n_groups - 2})")
+    advice = (f"Analyse again with a smaller --components (at most {safe} by this rule)"
+              if safe >= 1 else
+              "No number of eigenwalkers passes this rule: record more "
+              f"{'independent ' + (column or 'group') + 's' if n_groups is not None else 'walkers'}")
     return (f"Likely overfitting: {n_components} eigenwalkers are many against "
             + " and ".join(against)
             + ". The in-sample R² is then close to 1 whatever the target and says nothing, and the "
-            "cross-validated figures swing with k. Analyse again with a smaller --components "
-            f"(at most {safe} by this rule) and read the k-sensitivity figure "
+            f"cross-validated figures swing with k. {advice} and read the k-sensitivity figure "
             "(k_sensitivity.png, k_sensitivity.csv) before quoting a figure.")
 
 
@@ -91,12 +94,15 @@ def disagreement_note(metrics: AxisMetrics, alpha: float = 0.05) -> str | None:
         return None
     headline = metrics.headline
     groups = headline.n_folds if headline is not None and headline.by == "group" else None
-    units = (f"only {groups} independent {headline.column}s" if groups is not None
-             else f"{metrics.n_walkers} walkers")
-    return (f"{shown} looks like a signal, but {metrics.p_text()}: the figure pools "
-            f"{metrics.n_walkers} walkers from {units}, and with so few independent units a "
-            "figure this large arises by chance often; the p-value, from targets permuted "
-            f"{'across groups' if groups is not None else 'across walkers'}, is the honest one.")
+    if groups is not None:
+        return (f"{shown} looks like a signal, but {metrics.p_text()}: the figure pools "
+                f"{metrics.n_walkers} walkers from only {groups} independent "
+                f"{headline.column}s, and with so few independent units a figure this large "
+                "arises by chance often; the p-value, from targets permuted across groups, is "
+                "the honest one.")
+    return (f"{shown} looks like a signal, but {metrics.p_text()}: with {metrics.n_walkers} "
+            "walkers and this many eigenwalkers, a figure this large arises by chance that "
+            "often; the p-value, from targets permuted across walkers, is the honest one.")
 
 
 def headline_why(grouped: bool, column: str | None) -> str:

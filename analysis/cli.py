@@ -123,10 +123,10 @@ def _print_axes(analysis) -> None:
             cells[0] = f"{cells[0]:<32} " + ("-" if m.base_rate is None
                                              else f"{100 * m.base_rate:.1f}%").rjust(8)
         ceiling = "-" if m.noise_ceiling is None else f"{m.noise_ceiling:.2f}"
-        weak = m.weakness()
+        weak = m.weakness_label()
         print(f"{result.axis.name:<14} {m.n_walkers:7d}  {m.r2:12.3f}  {cells[0]:<32} "
               + " ".join(f"{c:<16}" for c in cells[1:]) + f" {ceiling:>7}   {m.p_text()}"
-              + ("   NOT SIGNIFICANT" if weak else ""))
+              + (f"   {weak.upper()}" if weak else ""))
         if note := axis_notes(m, result.fit.predictions, result.target, result.axis.unit):
             notes.append(f"  {result.axis.name}: {note}")
     column = analysis.options.get("groups")

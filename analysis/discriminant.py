@@ -335,7 +335,7 @@ def _newton_logistic(design: np.ndarray, target: np.ndarray) -> np.ndarray:
         p = expit(design @ theta)
         gradient = design.T @ (p - target)
         hessian = (design * (p * (1 - p))[:, None]).T @ design
-        step = np.linalg.solve(hessian, gradient)
+        step = np.linalg.lstsq(hessian, gradient, rcond=None)[0]  # singular: constant values
         size = 1.0
         while loss(theta - size * step) > current and size > 1e-10:
             size /= 2

@@ -337,8 +337,17 @@ def run_analysis(ratings_dir: Path | str | None, walkers_dir: Path | str, *,
     n_groups = None if group_labels is None else len(set(group_labels))
     analysis.overfitting = overfitting_warning(space.n_components_, space.n_walkers_, n_groups,
                                                groups)
+    # An axis fitted to fewer walkers (an attribute known for some) is checked against its own.
+    per_axis = []
+    for result in axes:
+        n_axis = len(result.rows)
+        g_axis = None if group_labels is None else len({group_labels[i] for i in result.rows})
+        if (n_axis, g_axis) != (space.n_walkers_, n_groups):
+            warning = overfitting_warning(space.n_components_, n_axis, g_axis, groups)
+            if warning:
+                per_axis.append(f"Axis {result.axis.name}, fitted to {n_axis} walkers: {warning}")
     analysis.warnings = ([shared] if shared else []) + (
-        [analysis.overfitting] if analysis.overfitting else []) + [
+        [analysis.overfitting] if analysis.overfitting else []) + per_axis + [
         f"Possible confound: {c.text()}." for c in analysis.confounds]
     for warning in analysis.warnings:  # the CLI prints them, the report shows them at the top
         logger.info("%s", warning)

@@ -59,9 +59,9 @@ def summary(a: Analysis) -> str:
     for r in a.axes:
         m = r.axis.metrics
         ceiling, ratio = _ceiling_cells(m)
-        weak = m.weakness()
+        weak = {"not significant": "n.s.", "at chance": "at chance"}.get(m.weakness_label())
         base = m.base_rate
-        rows.append([e(r.axis.name) + (" <b class=bad>n.s.</b>" if weak else ""),
+        rows.append([e(r.axis.name) + (f" <b class=bad>{weak}</b>" if weak else ""),
                      e(r.axis.kind), m.n_walkers, num(m.r2),
                      "<b>" + _cv_text(m, by, "fixed") + "</b>"
                      + ("" if base is None else
@@ -94,7 +94,8 @@ def summary(a: Analysis) -> str:
             + (" <b>Majority</b> under an accuracy: the base rate, the accuracy of always "
                "guessing the larger class, the chance level an accuracy is read against."
                if classifies else "")
-            + " <b>n.s.</b>: no reliable signal (see below)."
+            + " <b>n.s.</b>: not significant; <b>at chance</b>: significant in sample, but the "
+            "cross-validated headline is at chance; either way no reliable signal (see below)."
             + "</p>"
             + f"<p>{e(headline_why(grouped, a.options.get('groups') if grouped else None))}</p>")
     overfit = (f'<p class="bad"><b>{e(a.overfitting)}</b></p>'

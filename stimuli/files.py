@@ -105,7 +105,9 @@ def remove_stale_partials(path: Path | str) -> list[Path]:
     docstring); returns them."""
     path = Path(path)
     removed = []
-    pattern = f".partial-*-*-{glob.escape(path.stem)}~{glob.escape(path.suffix)}"
+    # pid, then exactly the six hex digits of partial_name: no other file's temporary matches
+    pattern = (f".partial-[0-9]*-{'[0-9a-f]' * 6}-{glob.escape(path.stem)}~"
+               f"{glob.escape(path.suffix)}")
     for partial in sorted(path.parent.glob(pattern)) if path.parent.is_dir() else ():
         try:
             pid = int(partial.name.split("-")[1])

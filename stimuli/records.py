@@ -353,6 +353,17 @@ class AxisMetrics(Record):
                 reasons.append(f"{name} at chance (r = {value:+.2f}, not above 0)")
         return "; ".join(reasons) or None
 
+    def weakness_label(self, alpha: float = 0.05) -> str | None:
+        """The short mark of a :meth:`weakness`: ``"not significant"`` when the permutation p is
+        at or above ``alpha``, else ``"at chance"`` (a significant fit whose cross-validated
+        headline is at chance); None when the axis shows a signal."""
+        if not self.weakness(alpha):
+            return None
+        p = self.permutation_p
+        if p is not None and self.n_permutations and p >= alpha:
+            return "not significant"
+        return "at chance"
+
     def to_dict(self) -> dict:
         out = {}
         for key in self.__dataclass_fields__:

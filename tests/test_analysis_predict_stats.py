@@ -240,3 +240,19 @@ def test_leave_one_out_of_larger_sets_equals_refitting(n):
         d = mahalanobis(others.transform(vectors[i]), others.explained_variance_)
         assert reference.distance.loo[i] == pytest.approx(d, rel=1e-9)
         assert reference.residual.loo[i] == pytest.approx(others.residual(vectors[i]), rel=1e-9)
+
+
+def test_platt_calibration_of_constant_values_is_the_smoothed_base_rate():
+    """Every held-out value the same (a degenerate axis): the Hessian is singular, the fit still
+    ends, and P(male) is the smoothed share of men for every walker."""
+    from scipy.special import expit
+
+    from analysis.discriminant import platt_calibration
+
+    calibration = platt_calibration(np.full(4, 0.5), np.array([True, False, True, False]))
+    p = expit(calibration.a + calibration.b * 0.5)
+    assert np.isfinite([calibration.a, calibration.b]).all()
+    assert p == pytest.approx(0.5, abs=1e-9)
+    calibration = platt_calibration(np.full(5, 0.5), np.array([True, True, True, False, False]))
+    t = np.array([4 / 5] * 3 + [1 / 4] * 2)  # Platt's smoothed targets
+    assert expit(calibration.a + calibration.b * 0.5) == pytest.approx(t.mean(), abs=1e-9)

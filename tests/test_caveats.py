@@ -62,7 +62,7 @@ def analysed(few_subjects, tmp_path_factory):
 
 
 def test_the_rule_and_its_warning():
-    assert largest_safe_k(30) == 10 and largest_safe_k(30, 8) == 6 and largest_safe_k(2, 2) == 1
+    assert largest_safe_k(30) == 10 and largest_safe_k(30, 8) == 6 and largest_safe_k(2, 2) == 0
     assert overfitting_warning(10, 30) is None and overfitting_warning(6, 30, 8, "subject") is None
     warning = overfitting_warning(15, 30, 8, "subject")
     assert warning.startswith("Likely overfitting: 15 eigenwalkers are many against 30 walkers "
@@ -107,10 +107,11 @@ def test_axes_without_signal_are_marked(analysed):
     assert weak  # made-up attributes: at least one has no signal
     for name in weak:
         line = next(line for line in printed.splitlines() if line.startswith(f"{name} "))
-        assert line.endswith("NOT SIGNIFICANT")
+        assert line.endswith(metrics[name].weakness_label().upper())
         assert f"  {name}: No reliable signal: " in printed
     report = (out / "report.html").read_text(encoding="utf-8")
-    assert report.count("<b class=bad>n.s.</b>") == len(weak)
+    assert (report.count("<b class=bad>n.s.</b>") + report.count("<b class=bad>at chance</b>")
+            == len(weak))
     assert report.count("they are not evidence of an effect") == len(weak)
 
 
@@ -195,3 +196,47 @@ def test_fixed_and_refitted_far_apart_are_noted():
     close = AxisMetrics(validation=(folds[0], CrossValidation("group", "subject", "refitted", 8,
                                                               0.2, 0.0)))
     assert unstable_note(close) is None
+
+
+def test_the_rule_with_two_groups_or_fewer_allows_no_k():
+    warning = overfitting_warning(1, 30, 2, "subject")
+    assert warning is not None and "(the rule: k ≤ groups − 2 = 0)" in warning
+    assert "No number of eigenwalkers passes this rule: record more independent subjects" in warning
+    assert "at most" not in warning
+
+
+def test_a_significant_fit_at_chance_is_not_called_not_significant():
+    metrics = _metrics(-0.05, 0.004)
+    assert metrics.weakness_label() == "at chance"
+    assert _metrics(0.5, 0.4).weakness_label() == "not significant"
+    assert _metrics(0.5, 0.001).weakness_label() is None
+
+
+def test_the_disagreement_sentence_without_groups_names_walkers_once():
+    metrics = AxisMetrics(n_walkers=40, loo_r=0.35, permutation_p=0.08, n_permutations=1000,
+                          validation=(CrossValidation("walker", None, "fixed", 40, 0.35, 0.1),))
+    note = disagreement_note(metrics)
+    assert note.startswith("r = +0.35 looks like a signal, but p = 0.08: with 40 walkers")
+    assert "independent" not in note and "from 40 walkers" not in note
+
+
+def test_an_axis_fitted_to_fewer_walkers_is_checked_against_its_own(few_subjects, tmp_path):
+    import io
+    from contextlib import redirect_stdout
+
+    folder, table = few_subjects
+    known = table.copy()
+    known.loc[:10, "age_years"] = np.nan  # age unknown for subject 01's 11 walks: known for 19
+    walkers = tmp_path / "walkers"
+    from stimuli.walkerset import read_walker_set
+
+    original = read_walker_set(folder)
+    write_walker_set(WalkerSet(known, [original[w] for w in original.ids]), walkers)
+    printed = io.StringIO()
+    with redirect_stdout(printed):
+        assert main(["run", "--walkers", str(walkers), "--out", str(tmp_path / "out"),
+                     "--components", "7", "--permutations", "20", "--no-figures"]) == 0
+    text = printed.getvalue()
+    assert "Axis age_years, fitted to 19 walkers: Likely overfitting: 7 eigenwalkers are many " \
+           "against 19 walkers (the rule: k ≤ n/3 = 6)" in text
+    assert "Axis weight_kg" not in text  # fitted to all 30: 7 ≤ 10

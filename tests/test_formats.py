@@ -200,20 +200,23 @@ def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path, 
     dead = int(ended.stdout)
     old = time.time() - STALE_PARTIAL_S - 10
     left = {}
-    for key, pid, age in (("stale", dead, old), ("young", dead, None),
-                          ("running", os.getppid(), old)):
-        partial = tmp_path / f".partial-{pid}-{key[:3]}abc-a~.txt"
+    for key, token, pid, age in (("stale", "a1b2c3", dead, old), ("young", "d4e5f6", dead, None),
+                                 ("running", "0a0b0c", os.getppid(), old)):
+        partial = tmp_path / f".partial-{pid}-{token}-a~.txt"
         partial.write_text("half")
         if age is not None:
             os.utime(partial, (age, age))
         left[key] = partial
-    other = tmp_path / f".partial-{dead}-oldabc-b~.txt"  # another file's
-    other.write_text("half")
-    os.utime(other, (old, old))
+    others = [tmp_path / f".partial-{dead}-abcdef-b~.txt",  # other files' (b.txt, x-a.txt)
+              tmp_path / f".partial-{dead}-abcdef-x-a~.txt"]
+    for other in others:
+        other.write_text("half")
+        os.utime(other, (old, old))
     with caplog.at_level(logging.WARNING, logger="stimuli.files"):
         write_text(tmp_path / "a.txt", "whole\n")
     assert not left["stale"].exists()
-    assert left["young"].exists() and left["running"].exists() and other.exists()
+    assert left["young"].exists() and left["running"].exists()
+    assert all(other.exists() for other in others)
     assert f"Removed {left['stale']}, left by an interrupted write of a.txt." in caplog.text
 
 
