@@ -80,27 +80,39 @@ def design_warnings(sessions: pd.DataFrame, schedule: list[dict] | None = None) 
     """
     schedule = schedule or []
     out, listed = [], set()
-    have = {(r["observer"], r["session"]) for r in sessions.to_dict("records")}
+    n = len(sessions)
+    column = {c: sessions[c].tolist() if c in sessions else [None] * n
+              for c in ("observer", "scale", "session", "viewpoint_deg", "n_trials", "n_planned",
+                        "complete")}
+    have = set(zip(column["observer"], column["session"]))
     for row in sorted(schedule, key=lambda r: (r["scale"], r["observer"], r["session"])):
         if (row["observer"], row["session"]) not in have:
             listed.add((row["scale"], row["observer"], row["viewpoint_deg"]))
             out.append(f"{row['scale']}: observer {row['observer']} session {row['session']} "
                        f"({row['viewpoint_deg']}°) is planned in the schedule but has no file")
-    scales = sorted(set(sessions["scale"]) | {r["scale"] for r in schedule})
-    for scale in scales:
-        mine = sessions[sessions["scale"] == scale]
-        planned = [r for r in schedule if r["scale"] == scale]
-        views = sorted(set(mine["viewpoint_deg"]) | {r["viewpoint_deg"] for r in planned})
-        observers = sorted(set(mine["observer"]) | {r["observer"] for r in planned})
-        for observer in observers:
-            for view in views:
-                cell = mine[(mine["observer"] == observer) & (mine["viewpoint_deg"] == view)]
-                if (len(cell) and bool(cell["complete"].iloc[0])) or \
-                        (cell.empty and (scale, observer, view) in listed):
+    # One pass over the sessions: the first session of each (scale, observer, viewpoint) cell, and
+    # each scale's viewpoints and observers (from its files and its schedule rows).
+    cells: dict[tuple, int] = {}
+    views: dict[str, set] = {}
+    observers: dict[str, set] = {}
+    for i, (scale, observer, view) in enumerate(zip(column["scale"], column["observer"],
+                                                    column["viewpoint_deg"])):
+        cells.setdefault((scale, observer, view), i)
+        views.setdefault(scale, set()).add(view)
+        observers.setdefault(scale, set()).add(observer)
+    for r in schedule:
+        views.setdefault(r["scale"], set()).add(r["viewpoint_deg"])
+        observers.setdefault(r["scale"], set()).add(r["observer"])
+    for scale in sorted(views):
+        for observer in sorted(observers[scale]):
+            for view in sorted(views[scale]):
+                i = cells.get((scale, observer, view))
+                if (i is not None and bool(column["complete"][i])) or \
+                        (i is None and (scale, observer, view) in listed):
                     continue
-                why = ("no session file" if cell.empty else
-                       f"its session {int(cell['session'].iloc[0])} is incomplete, "
-                       f"{int(cell['n_trials'].iloc[0])} of {int(cell['n_planned'].iloc[0])} "
+                why = ("no session file" if i is None else
+                       f"its session {int(column['session'][i])} is incomplete, "
+                       f"{int(column['n_trials'][i])} of {int(column['n_planned'][i])} "
                        "trials")
                 out.append(f"{scale}: observer {observer} has no complete session from {view}° "
                            f"({why})")

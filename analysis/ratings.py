@@ -28,6 +28,7 @@ so that the side on which each label was shown cancels.
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -67,9 +68,17 @@ UNBALANCED = ("not every observer of a scale has a complete session from each of
 """What the design warnings mean, for the printed summary and the report."""
 
 
+@functools.lru_cache(maxsize=1024)
 def axis_name(scale: str) -> str:
     """The axis of scale ``first:second`` is named by its first pole."""
     return parse_scale(scale).trait
+
+
+def _axis_names(scale) -> np.ndarray:
+    """:func:`axis_name` of each scale in ``scale``, parsed once per distinct scale."""
+    codes, distinct = pd.factorize(np.atleast_1d(np.asarray(scale, dtype=object)),
+                                   use_na_sentinel=False)
+    return np.array([axis_name(str(s)) for s in distinct])[codes]
 
 
 def oriented_score(rating, left_label, scale, n_buttons: int = DEFAULT_BUTTONS):
@@ -88,7 +97,7 @@ def oriented_score(rating, left_label, scale, n_buttons: int = DEFAULT_BUTTONS):
     float or ndarray
     """
     rating = np.asarray(rating, dtype=float)
-    first = np.array([axis_name(str(s)) for s in np.atleast_1d(scale)])
+    first = _axis_names(scale)
     left_is_first = np.asarray(left_label, dtype=str) == (first if np.ndim(scale) else first[0])
     score = np.where(left_is_first, n_buttons + 1 - rating, rating)
     return score if score.ndim else float(score)
@@ -223,9 +232,14 @@ def frame_columns(frame: pd.DataFrame) -> dict:
     ``worst_trial_dropped_fraction`` the largest n_dropped / (n_frames + n_dropped) of a trial (NaN
     for a session without frames).
     """
-    shown, dropped = frame["n_frames"].fillna(0), frame["n_dropped"].fillna(0)
+    return _frame_columns(frame["n_frames"].fillna(0).to_numpy(dtype=float),
+                          frame["n_dropped"].fillna(0).to_numpy(dtype=float))
+
+
+def _frame_columns(shown: np.ndarray, dropped: np.ndarray) -> dict:
+    """:func:`frame_columns` of a session's ``n_frames`` and ``n_dropped`` (NaN as 0)."""
     planned = int((shown + dropped).sum())
-    fractions = dropped_fractions(shown.astype(int), dropped.astype(int))
+    fractions = dropped_fractions(shown.astype(int).tolist(), dropped.astype(int).tolist())
     session = dropped.sum() / planned if planned else np.nan
     worst = max(fractions) if planned else np.nan
     return {"n_frames_planned": planned, "n_dropped": int(dropped.sum()),
@@ -264,7 +278,8 @@ def frame_warnings(sessions: pd.DataFrame) -> list[str]:
             for row in sessions.itertuples(index=False) if row.dropped_frames_warning]
 
 
-def _session_row(f: _File, folder: Path, n_walkers: int) -> dict:
+def _session_row(f: _File, folder: Path, n_walkers: int, frames: dict | None = None) -> dict:
+    """The sessions-table row of ``f``; ``frames`` its :func:`frame_columns`, if already known."""
     frame, torn = f.frame, f.frame.attrs.get("torn")
     n_trials = len(frame)
     planned = f.sidecar.n_trials_planned if f.sidecar.n_trials_planned is not None else n_walkers
@@ -280,7 +295,8 @@ def _session_row(f: _File, folder: Path, n_walkers: int) -> dict:
             "sidecar": f.sidecar.note, "torn_line": None if torn is None else torn.line,
             "exclusion": exclusion,
             **(NO_WINDOW_TIMING if f.sidecar.windowless else
-               {**frame_columns(frame), **sitting_timing(f.sidecar.frame_timing)}),
+               {**(frames if frames is not None else frame_columns(frame)),
+                **sitting_timing(f.sidecar.frame_timing)}),
             "platform": f.sidecar.platform}
 
 
@@ -343,10 +359,12 @@ def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,
         files.append(_read_file(path, sidecar, next(frames)))
     _resolve_scales(files, schedule)
     _check_duplicates(files)
-    frames = [f.frame.assign(platform=f.sidecar.platform) for f in files if not f.frame.empty]
-    if not frames:
+    with_trials = [f for f in files if not f.frame.empty]
+    if not with_trials:
         raise RatingsError(folder, "the session files hold no trials")
-    trials = pd.concat(frames, ignore_index=True)
+    trials = pd.concat([f.frame for f in with_trials], ignore_index=True)
+    trials["platform"] = np.repeat([f.sidecar.platform for f in with_trials],
+                                   [len(f.frame) for f in with_trials])
 
     if not include_simulated and trials["simulated"].any():
         sources = trials.loc[trials["simulated"], "source"].unique()
@@ -357,7 +375,13 @@ def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,
                                             "pass --include-simulated",
                            line=int(first["line"]), column="simulated")
 
-    sessions = pd.DataFrame([_session_row(f, folder, len(ids)) for f in files])
+    # The frame timing of every file at once, from the trials' columns (the files' rows in order).
+    shown = trials["n_frames"].fillna(0).to_numpy(dtype=float)
+    dropped = trials["n_dropped"].fillna(0).to_numpy(dtype=float)
+    ends = np.cumsum([len(f.frame) for f in with_trials])
+    timing = {id(f): _frame_columns(shown[end - len(f.frame):end], dropped[end - len(f.frame):end])
+              for f, end in zip(with_trials, ends)}
+    sessions = pd.DataFrame([_session_row(f, folder, len(ids), timing.get(id(f))) for f in files])
     sessions["torn_line"] = sessions["torn_line"].astype("Int64")
     if schedule:
         check_against_schedule(sessions, schedule, folder)
@@ -365,7 +389,7 @@ def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,
         index=False) if c}
     in_complete = np.array([(o, s) in complete for o, s in zip(trials["observer"],
                                                              trials["session"])], dtype=bool)
-    trials.insert(trials.columns.get_loc("scale") + 1, "axis", trials["scale"].map(axis_name))
+    trials.insert(trials.columns.get_loc("scale") + 1, "axis", _axis_names(trials["scale"]))
     trials.insert(trials.columns.get_loc("rating") + 1, "score",
                   oriented_score(trials["rating"], trials["left_label"], trials["scale"],
                                  n_buttons))
