@@ -278,9 +278,18 @@ def frame_warnings(sessions: pd.DataFrame) -> list[str]:
             for row in sessions.itertuples(index=False) if row.dropped_frames_warning]
 
 
-def _session_row(f: _File, folder: Path, n_walkers: int, frames: dict | None = None) -> dict:
-    """The sessions-table row of ``f``; ``frames`` its :func:`frame_columns`, if already known."""
+def _trial_counts(frame: pd.DataFrame) -> dict:
+    """What a session's trials count: ``n_missing`` (no response), ``simulated`` (any row) and
+    ``frames`` (:func:`frame_columns`)."""
+    return {"n_missing": int(frame["rating"].isna().sum()) if len(frame) else 0,
+            "simulated": bool(len(frame) and frame["simulated"].any()),
+            "frames": frame_columns(frame)}
+
+
+def _session_row(f: _File, folder: Path, n_walkers: int, counts: dict | None = None) -> dict:
+    """The sessions-table row of ``f``; ``counts`` its :func:`_trial_counts`, if already known."""
     frame, torn = f.frame, f.frame.attrs.get("torn")
+    counts = counts if counts is not None else _trial_counts(frame)
     n_trials = len(frame)
     planned = f.sidecar.n_trials_planned if f.sidecar.n_trials_planned is not None else n_walkers
     complete = 0 < n_trials == planned
@@ -290,13 +299,12 @@ def _session_row(f: _File, folder: Path, n_walkers: int, frames: dict | None = N
     return {"observer": f.facts["observer"], "scale": f.facts["scale"],
             "session": f.facts["session"], "viewpoint_deg": f.facts["viewpoint_deg"],
             "file": str(f.path.relative_to(folder)), "n_trials": n_trials, "n_planned": planned,
-            "n_missing": int(frame["rating"].isna().sum()) if n_trials else 0,
-            "complete": complete, "simulated": bool(n_trials and frame["simulated"].any()),
+            "n_missing": counts["n_missing"], "complete": complete,
+            "simulated": counts["simulated"],
             "sidecar": f.sidecar.note, "torn_line": None if torn is None else torn.line,
             "exclusion": exclusion,
             **(NO_WINDOW_TIMING if f.sidecar.windowless else
-               {**(frames if frames is not None else frame_columns(frame)),
-                **sitting_timing(f.sidecar.frame_timing)}),
+               {**counts["frames"], **sitting_timing(f.sidecar.frame_timing)}),
             "platform": f.sidecar.platform}
 
 
@@ -375,20 +383,24 @@ def read_ratings(folder: Path | str, walker_ids: Iterable[str], *,
                                             "pass --include-simulated",
                            line=int(first["line"]), column="simulated")
 
-    # The frame timing of every file at once, from the trials' columns (the files' rows in order).
+    # What each file's trials count (_trial_counts), from the columns of all trials at once (the
+    # files' rows follow each other in order).
     shown = trials["n_frames"].fillna(0).to_numpy(dtype=float)
     dropped = trials["n_dropped"].fillna(0).to_numpy(dtype=float)
-    ends = np.cumsum([len(f.frame) for f in with_trials])
-    timing = {id(f): _frame_columns(shown[end - len(f.frame):end], dropped[end - len(f.frame):end])
-              for f, end in zip(with_trials, ends)}
-    sessions = pd.DataFrame([_session_row(f, folder, len(ids), timing.get(id(f))) for f in files])
+    starts = np.cumsum([0] + [len(f.frame) for f in with_trials])
+    n_missing = np.add.reduceat(trials["rating"].isna().to_numpy(), starts[:-1])
+    simulated = np.logical_or.reduceat(trials["simulated"].to_numpy(dtype=bool), starts[:-1])
+    counts = {id(f): {"n_missing": int(n_missing[i]), "simulated": bool(simulated[i]),
+                      "frames": _frame_columns(shown[a:b], dropped[a:b])}
+              for i, (f, a, b) in enumerate(zip(with_trials, starts[:-1], starts[1:]))}
+    sessions = pd.DataFrame([_session_row(f, folder, len(ids), counts.get(id(f))) for f in files])
     sessions["torn_line"] = sessions["torn_line"].astype("Int64")
     if schedule:
         check_against_schedule(sessions, schedule, folder)
     complete = {(o, s) for o, s, c in sessions[["observer", "session", "complete"]].itertuples(
         index=False) if c}
-    in_complete = np.array([(o, s) in complete for o, s in zip(trials["observer"],
-                                                             trials["session"])], dtype=bool)
+    in_complete = pd.MultiIndex.from_arrays([trials["observer"], trials["session"]]).isin(
+        list(complete))
     trials.insert(trials.columns.get_loc("scale") + 1, "axis", _axis_names(trials["scale"]))
     trials.insert(trials.columns.get_loc("rating") + 1, "score",
                   oriented_score(trials["rating"], trials["left_label"], trials["scale"],
