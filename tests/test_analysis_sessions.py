@@ -491,3 +491,27 @@ def test_schedule_reader_reads_the_experiments_schedule(tmp_path):
     rows = read_schedule_rows(path)
     assert len(rows) == 12 and {r["scale"] for r in rows} == {"happy:sad", "nervous:relaxed"}
     assert {r["viewpoint_deg"] for r in rows} == {0, 30, 90}
+
+
+def test_design_warnings_order_and_wording_from_an_unsorted_table():
+    """Scales, then observers, then viewpoints in sorted order, whatever the table's row order; a
+    viewpoint or observer known only from the schedule counts for its scale alone."""
+    import pandas as pd
+
+    from analysis.design import design_warnings
+    rows = [("B", "nervous:relaxed", 4, 30, 3, 4, False), ("A", "happy:sad", 1, 0, 4, 4, True),
+            ("B", "happy:sad", 2, 0, 4, 4, True), ("A", "happy:sad", 3, 30, 4, 4, True),
+            ("A", "nervous:relaxed", 5, 30, 4, 4, True)]
+    sessions = pd.DataFrame(rows, columns=["observer", "scale", "session", "viewpoint_deg",
+                                           "n_trials", "n_planned", "complete"])
+    schedule = [{"observer": "C", "scale": "happy:sad", "session": 7, "viewpoint_deg": 90}]
+    assert design_warnings(sessions.sample(frac=1, random_state=3), schedule) == [
+        "happy:sad: observer C session 7 (90°) is planned in the schedule but has no file",
+        "happy:sad: observer A has no complete session from 90° (no session file)",
+        "happy:sad: observer B has no complete session from 30° (no session file)",
+        "happy:sad: observer B has no complete session from 90° (no session file)",
+        "happy:sad: observer C has no complete session from 0° (no session file)",
+        "happy:sad: observer C has no complete session from 30° (no session file)",
+        "nervous:relaxed: observer B has no complete session from 30° (its session 4 is "
+        "incomplete, 3 of 4 trials)"]
+    assert design_warnings(sessions[sessions["complete"]].iloc[:0]) == []
