@@ -138,8 +138,11 @@ def axis_notes(metrics: AxisMetrics, predictions: np.ndarray | None = None,
     return " ".join(n for n in notes if n) or None
 
 
-BEYOND = 0.25
-"""A held-out prediction more than this share of the observed range beyond it is noted."""
+BEYOND = 0.5
+"""A held-out prediction more than this share of the observed range beyond it is noted (a linear
+axis predicts its most extreme walkers somewhat beyond the observed values even when it predicts
+well: the demo's happy axis, r = 0.69, reaches a quarter of the range past the lowest mean
+rating)."""
 
 
 def prediction_range_note(metrics: AxisMetrics, predictions: np.ndarray, target: np.ndarray,

@@ -137,7 +137,8 @@ def _print_axes(analysis) -> None:
           "class; ceiling: the largest r the rated axes' reliability allows)")
     print(headline_why(grouped, column if grouped else None))
     if notes:
-        print("axes without a reliable signal, or whose r the p-value contradicts:")
+        print("caveats (axes without a reliable signal, an r that the p-value contradicts, "
+              "predictions far outside the observed values):")
         for note in notes:
             print(note)
 

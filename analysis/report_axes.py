@@ -100,8 +100,10 @@ def summary(a: Analysis) -> str:
             + f"<p>{e(headline_why(grouped, a.options.get('groups') if grouped else None))}</p>")
     overfit = (f'<p class="bad"><b>{e(a.overfitting)}</b></p>'
                if a.overfitting else "")
-    caveats = ("<p>Axes without a reliable signal, or whose r the p-value contradicts (their "
-               "pictures and descriptions below show what the fit found, not an effect):</p><ul>"
+    caveats = ("<p>Caveats: axes without a reliable signal, an r that the p-value contradicts, "
+               "predictions far outside the observed values (the pictures and descriptions below "
+               "show what the fit found; for an axis without a signal that is not an effect):</p>"
+               "<ul>"
                + "".join(notes) + "</ul>") if notes else ""
     return overfit + table(header, rows) + text + caveats
 

@@ -173,8 +173,8 @@ def test_predictions_far_outside_the_observed_values_are_noted():
     assert note == ("The leave-one-subject-out predictions run from 8 to 118 kg, against 55 to 90 "
                     "kg observed: held-out walkers are predicted far outside anything seen, a sign "
                     "that the axis fits noise (fewer eigenwalkers may help).")
-    # within a quarter of the range (35 kg) past either end: nothing to say
-    assert prediction_range_note(weight, np.array([47.0, 98.0]), target, "kg") is None
+    # within half the range (35 kg) past either end: nothing to say
+    assert prediction_range_note(weight, np.array([40.0, 107.0]), target, "kg") is None
     assert prediction_range_note(_metrics(0.6, 0.2, accuracy=True), np.array([-9.0, 9.0]),
                                  np.array([-1.0, 1.0])) is None
 
