@@ -169,19 +169,6 @@ RENDER_FORMATS = (*FORMATS, *VECTOR_FORMATS)
 """What ``render --out`` writes: stills (:data:`stimuli.render.STILL_FORMATS`) and animations."""
 
 
-def _is_render_output(path: Path, suffix: str) -> bool:
-    """Whether ``path`` holds a picture ``render --overwrite`` may replace: a PNG, GIF or MP4
-    (:func:`stimuli.outputs.is_picture`), a PDF, or an SVG document."""
-    if suffix.lower() not in VECTOR_FORMATS:
-        return is_picture(path, suffix)
-    try:
-        with open(path, "rb") as handle:
-            head = handle.read(1024)
-    except OSError:
-        return False
-    return head.startswith(b"%PDF-") if suffix.lower() == ".pdf" else b"<svg" in head
-
-
 def cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     suffix = out.suffix.lower()
@@ -193,7 +180,7 @@ def cmd_render(args: argparse.Namespace) -> int:
                            f"is a still ({', '.join(STILL_FORMATS)}: one frame, chosen with "
                            "--time); give --out a .gif or .mp4 name, or leave out --duration.")
     check_output_file(out, inputs=(args.walkers, args.space, args.vector, args.axes),
-                      overwrite=args.overwrite, recognise=lambda p: _is_render_output(p, suffix),
+                      overwrite=args.overwrite, recognise=lambda p: is_picture(p, suffix),
                       what="'eigenwalkers render'")
     if out.suffix.lower() == ".mp4":
         check_mp4_writer()  # before the walkers are read and linearised

@@ -147,22 +147,25 @@ def check_output_file(path: Path | str, *, inputs: Iterable[Path | str | None] =
 
 
 PICTURE_SIGNATURES: dict[str, tuple[int, bytes]] = {
-    ".png": (0, b"\x89PNG\r\n\x1a\n"), ".gif": (0, b"GIF8"), ".mp4": (4, b"ftyp")}
-"""How each picture format a command writes begins: (offset, bytes)."""
+    ".png": (0, b"\x89PNG\r\n\x1a\n"), ".gif": (0, b"GIF8"), ".mp4": (4, b"ftyp"),
+    ".pdf": (0, b"%PDF-")}
+"""How each picture format a command writes begins: (offset, bytes). An SVG document is
+recognised by ``<svg`` in its first KiB instead (an XML prolog or comments may come first)."""
 
 
 def is_picture(path: Path | str, suffix: str) -> bool:
-    """Whether ``path`` holds a picture of the format of ``suffix`` (``.png``, ``.gif``, ``.mp4``):
-    what ``render --overwrite`` may replace."""
-    offset, signature = PICTURE_SIGNATURES.get(suffix.lower(), (0, None))
-    if signature is None:
+    """Whether ``path`` holds a picture of the format of ``suffix`` (``.png``, ``.gif``, ``.mp4``,
+    ``.pdf``, ``.svg``): what ``render --overwrite`` may replace."""
+    suffix = suffix.lower()
+    offset, signature = PICTURE_SIGNATURES.get(suffix, (0, None))
+    if signature is None and suffix != ".svg":
         return False
     try:
         with open(path, "rb") as handle:
-            head = handle.read(offset + len(signature))
+            head = handle.read(1024 if signature is None else offset + len(signature))
     except OSError:
         return False
-    return head[offset:] == signature
+    return b"<svg" in head if signature is None else head[offset:] == signature
 
 
 @dataclass(frozen=True)
