@@ -733,8 +733,14 @@ def test_virtual_chinrest_sets_the_pixels_per_degree(tmp_path, chromium):
     page.mouse.up()
     page.get_by_text("Click here when the image is the correct size").click()
     assert page.evaluate("getComputedStyle(document.body).backgroundColor") == "rgb(255, 255, 255)"
+    # Each key waits for what a person would see first: the keys reach the plugin only once the
+    # display element has the focus back (a timer after the click), and the ball must be moving.
+    page.wait_for_function("document.getElementById('virtual-chinrest-circle') !== null && "
+                           "document.activeElement.id === 'ew-display'", timeout=10_000)
+    start = page.evaluate("document.getElementById('virtual-chinrest-circle').style.left")
     page.keyboard.press("Space")  # the ball starts
-    page.wait_for_timeout(1500)
+    page.wait_for_function("parseInt(document.getElementById('virtual-chinrest-circle').style.left)"
+                           f" < {float(start.removesuffix('px'))} - 100", timeout=10_000)
     page.keyboard.press("Space")  # "the ball has disappeared"
     page.wait_for_function("document.body.dataset.ewPhase !== undefined", timeout=10_000)
     state = page.evaluate("window.eigenwalkersOnline.state")
