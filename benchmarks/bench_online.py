@@ -19,13 +19,13 @@ Run: ``.venv/bin/python benchmarks/bench_online.py [--trials 4] [--walkers 4]``
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from common import blas_configuration, machine_load
 
 from experiment.formats.labels import parse_scales
 from experiment.online.export import export_study
@@ -47,6 +47,8 @@ def main() -> None:
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
+    print(blas_configuration())  # the browser does the work; Python only exports the study
+    print(machine_load())
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         default = read_default_set()
@@ -96,8 +98,7 @@ def main() -> None:
     print(f"{'bare':>5} {len(bare):>7} {skipped:>8} {np.median(bare_iv):>16.2f} "
           f"{np.percentile(bare_iv, 99):>7.2f} {bare_iv.max():>8.2f}  (7 s of empty "
           "requestAnimationFrame callbacks after the trials, for comparison)")
-    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())} on "
-          f"{os.cpu_count()} cores")
+    print(machine_load())
     js = np.asarray(js)
     print(f"JavaScript per frame over {len(js)} frames: median {np.median(js):.3f} ms, p99 "
           f"{np.percentile(js, 99):.3f} ms, max {js.max():.3f} ms; p99 is "
