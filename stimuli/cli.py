@@ -256,6 +256,10 @@ def cmd_viewer(args: argparse.Namespace) -> int:
                                                                   walker_ids=walker_set.ids)
     except ValueError as err:
         raise CommandError(f"--components: {err}") from err
+    if args.eigenwalkers > space.n_components_:
+        raise CommandError(f"--eigenwalkers {args.eigenwalkers}: the space has "
+                           f"{space.n_components_} eigenwalkers, so 0 to {space.n_components_} "
+                           "can have sliders (--components sets how many the space has).")
     path = write_viewer(out, space, axes_path=args.axes, n_eigenwalkers=args.eigenwalkers,
                         source=f"{len(walker_set)} walkers of the set '{set_name(args.walkers)}'",
                         overwrite=args.overwrite)

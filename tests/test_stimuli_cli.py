@@ -237,6 +237,17 @@ def test_viewer_refuses_a_negative_number_of_eigenwalkers(tmp_path, small_set_di
     assert not (tmp_path / "v.html").exists()
 
 
+def test_viewer_refuses_more_eigenwalker_sliders_than_the_space_has(tmp_path, small_set_dir,
+                                                                   capsys):
+    assert main(["viewer", "--walkers", str(small_set_dir), "--out", str(tmp_path / "v.html"),
+                 "--components", "3", "--eigenwalkers", "1000000"]) == 1
+    assert ("--eigenwalkers 1000000: the space has 3 eigenwalkers, so 0 to 3 can have sliders"
+            in capsys.readouterr().err)
+    assert not (tmp_path / "v.html").exists()
+    assert main(["viewer", "--walkers", str(small_set_dir), "--out", str(tmp_path / "v.html"),
+                 "--components", "3", "--eigenwalkers", "3"]) == 0
+
+
 def test_every_option_of_every_command_has_help():
     """--help explains every option of the three command lines (16.15: --schedule had none)."""
     import argparse
