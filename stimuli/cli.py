@@ -256,7 +256,9 @@ def cmd_viewer(args: argparse.Namespace) -> int:
                                                                   walker_ids=walker_set.ids)
     except ValueError as err:
         raise CommandError(f"--components: {err}") from err
-    if args.eigenwalkers > space.n_components_:
+    if args.eigenwalkers is None:
+        args.eigenwalkers = min(5, space.n_components_)
+    elif args.eigenwalkers > space.n_components_:
         raise CommandError(f"--eigenwalkers {args.eigenwalkers}: the space has "
                            f"{space.n_components_} eigenwalkers, so 0 to {space.n_components_} "
                            "can have sliders (--components sets how many the space has).")
@@ -565,8 +567,8 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
     viewer.add_argument("--out", required=True, metavar="HTML", help="the page to write")
     viewer.add_argument("--components", type=components, metavar="K",
                         help="eigenwalkers of the space (default: as in --axes, else 15)")
-    viewer.add_argument("--eigenwalkers", type=whole_number(0), default=5, metavar="N",
-                        help="sliders for the first N eigenwalkers (default 5)")
+    viewer.add_argument("--eigenwalkers", type=whole_number(0), metavar="N",
+                        help="sliders for the first N eigenwalkers (default 5, or all if fewer)")
     viewer.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     viewer.set_defaults(func=cmd_viewer)
 
