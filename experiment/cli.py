@@ -263,8 +263,10 @@ def cmd_export_online(args: argparse.Namespace) -> int:
         raise CommandError(f"--out: {err}") from None
     simulated = "" if study["sessions"][0]["simulated_clicks"] is not None else (
         " (no trait for the simulated observer: ?simulate=1 clicks the buttons in turn)")
+    longest = max(len(s["trials"]) for s in study["sessions"])
     print(f"wrote {out}: study {study['study_id']}, {len(study['observers'])} observer(s), "
-          f"{len(study['sessions'])} session(s) of {len(walker_set)} walkers{simulated}")
+          f"{len(study['sessions'])} session(s) of {len(walker_set)} walkers (each at least "
+          f"{settings.timing.least_duration(longest)}){simulated}")
     print(f"open {out / 'index.html'}?observer={study['observers'][0]} in a browser, or put the "
           f"folder on a web host or JATOS ({out / 'README.txt'} says how)")
     if participants is not None:

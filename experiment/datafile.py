@@ -13,7 +13,8 @@ decides when they are written. Rules that keep the data safe:
   message; nothing is written then.
 - A file whose last line is incomplete (a crash while the row was being written) cannot be resumed:
   rows appended after it would be misread, and the file is never rewritten. It is refused with a
-  message that says so; the analysis reads its complete rows as an incomplete session.
+  message that says so; the analysis reads its complete rows as an incomplete session (out of the
+  averages). Moving the file and its sidecar out of the data folder lets the session run again.
 - The sidecar (same stem, ``.json``) describes every column and records the settings, software
   versions, schedule row, walker set, ``n_trials_planned`` and the walker ids in presentation order.
   It is written just after the CSV's header; a resume adds an entry to its ``sittings`` list
@@ -153,8 +154,10 @@ def check_existing_rows(csv_path: Path, plan: SessionPlan, simulated: bool) -> l
             f"{csv_path}, line {n_lines}: the last line is incomplete (the run was interrupted "
             "while writing it), so this session cannot be resumed: rows appended after it would "
             "be misread, and a data file is never rewritten. Leave the file as it is (do not edit "
-            f"it): the analysis reads its {n_complete} complete trial(s) and reports the "
-            "incomplete line; analyse the session as incomplete.")
+            f"it): the analysis lists its {n_complete} complete trial(s) but leaves the whole "
+            "session out of the averages, as an incomplete session. To run the session again "
+            f"from trial 1, move this file and {csv_path.with_suffix('.json').name} out of the "
+            "data folder (keep them with the study's records) and run it again.")
     try:
         rows = list(csv.reader(io.StringIO(text)))
     except csv.Error as err:

@@ -375,8 +375,9 @@ def _run_session(plan: SessionPlan, display: Display, data_dir, settings: Settin
                    f"sees (sizes are in degrees of visual angle) and are recorded with this "
                    f"sitting in {file.json_path.name}.")
     else:
-        report(f"Session {plan.row.session} of observer {plan.row.observer}: {n} trials, scale "
-               f"{plan.row.scale}, viewpoint {plan.row.viewpoint_deg}°, writing {file.csv_path}")
+        report(f"Session {plan.row.session} of observer {plan.row.observer}: {n} trials (at "
+               f"least {settings.timing.least_duration(n)}), scale {plan.row.scale}, viewpoint "
+               f"{plan.row.viewpoint_deg}°, writing {file.csv_path}")
     status = "complete"
     timing = []  # (trial, n_frames, n_dropped, longest_frame_s) of this sitting's trials
     try:

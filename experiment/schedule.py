@@ -130,6 +130,14 @@ def make_schedule(n_observers: int, scales: Sequence[Scale], viewpoints: Sequenc
     return rows
 
 
+def id_list(ids: Sequence[str], shown: int = 12) -> str:
+    """Observer ids for a message: all of them in a small study; in a large one the first few and
+    the last two ("001, 002, …, 299, 300; 300 in all")."""
+    if len(ids) <= shown:
+        return ", ".join(ids)
+    return f"{', '.join(ids[:shown // 2])}, …, {', '.join(ids[-2:])}; {len(ids)} in all"
+
+
 def balance_table(rows: Sequence[ScheduleRow]) -> list[str]:
     """Lines describing the balance of a schedule: per scale, observers and viewpoint positions."""
     lines = []
@@ -138,7 +146,7 @@ def balance_table(rows: Sequence[ScheduleRow]) -> list[str]:
         mine = [r for r in rows if r.scale == scale]
         observers = list(dict.fromkeys(r.observer for r in mine))
         left_first = len({r.observer for r in mine if r.left_label == scale.first})
-        lines.append(f"{scale}: {len(observers)} observer(s) ({', '.join(observers)}); first pole "
+        lines.append(f"{scale}: {len(observers)} observer(s) ({id_list(observers)}); first pole "
                      f"on the left for {left_first}")
         n_sessions = max(r.session for r in mine)
         views = sorted({r.viewpoint_deg for r in mine})

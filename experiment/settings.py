@@ -102,6 +102,15 @@ class Timing:
     pacing: str = setting(_option("auto", "clock", "vsync"))
     rush: bool = setting(_boolean)
 
+    def least_duration(self, n_trials: int) -> str:
+        """How long ``n_trials`` trials take at least: n × (stimulus_s + blank_s), the time of an
+        observer who answers while every walker is shown, as text ("2 h 13 min", "48 s")."""
+        seconds = int(n_trials * (self.stimulus_s + self.blank_s) + 0.5)  # halves up, as in JS
+        if seconds < 60:
+            return f"{seconds} s"
+        minutes = int(seconds / 60 + 0.5)
+        return f"{minutes} min" if minutes < 60 else f"{minutes // 60} h {minutes % 60} min"
+
 
 @dataclass(frozen=True)
 class Design:

@@ -64,6 +64,7 @@ def test_no_window_run_writes_complete_valid_files(study, tmp_path, capsys):
     assert _run(study, tmp_path) == 0
     out = capsys.readouterr().out
     assert "Session 3 of observer 01 complete: 12 trials" in out
+    assert "Session 1 of observer 01: 12 trials (at least 2 min), scale " in out  # 12 × (7 + 3) s
     rows_of_schedule = [r for r in read_schedule(schedule) if r.observer == "01"]
     files = _files(tmp_path)
     assert len(files) == 3
@@ -256,11 +257,13 @@ def test_torn_last_line_is_refused_and_the_other_sessions_still_run(study, tmp_p
         f"error: {csv_path}, line 6: the last line is incomplete (the run was interrupted while "
         "writing it), so this session cannot be resumed: rows appended after it would be "
         "misread, and a data file is never rewritten. Leave the file as it is (do not edit it): "
-        "the analysis reads its 4 complete trial(s) and reports the incomplete line; analyse "
-        "the session as incomplete.\n")
+        "the analysis lists its 4 complete trial(s) but leaves the whole session out of the "
+        "averages, as an incomplete session. To run the session again from trial 1, move this "
+        f"file and {sidecar.name} out of the data folder (keep them with the study's records) "
+        "and run it again.\n")
     assert _run(study, tmp_path) == 1  # all sessions: says which others can be run
     assert capsys.readouterr().err.endswith(
-        "analyse the session as incomplete. Observer 01's other unfinished sessions can still be "
+        "and run it again. Observer 01's other unfinished sessions can still be "
         "run, one at a time: --session 2, --session 3.\n")
     for k in (2, 3):
         assert _run(study, tmp_path, "--session", str(k)) == 0
@@ -268,6 +271,14 @@ def test_torn_last_line_is_refused_and_the_other_sessions_still_run(study, tmp_p
     assert capsys.readouterr().err.endswith("Observer 01's other sessions are complete.\n")
     assert (csv_path.read_bytes(), sidecar.read_bytes()) == before
     assert len(_files(tmp_path)) == 3
+    # what the message advises: the torn files moved out, the session runs again from trial 1
+    kept = tmp_path.with_name(tmp_path.name + "-kept")
+    kept.mkdir()
+    csv_path.rename(kept / csv_path.name)
+    sidecar.rename(kept / sidecar.name)
+    assert _run(study, tmp_path, "--session", "1") == 0
+    assert "Session 1 of observer 01 complete: 12 trials" in capsys.readouterr().out
+    assert ((kept / csv_path.name).read_bytes(), (kept / sidecar.name).read_bytes()) == before
 
 
 def test_moved_data_file_keeps_its_sidecar(study, tmp_path, capsys):

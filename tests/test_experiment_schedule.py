@@ -11,7 +11,13 @@ import pytest
 from experiment.cli import main
 from experiment.formats.labels import Scale, check_bids_label, parse_scale, parse_scales
 from experiment.formats.schedule import SCHEDULE_COLUMNS, ScheduleError, read_schedule, write_schedule
-from experiment.schedule import balance_notes, make_schedule, observer_ids, viewpoint_orders
+from experiment.schedule import (
+    balance_notes,
+    balance_table,
+    make_schedule,
+    observer_ids,
+    viewpoint_orders,
+)
 
 SCALES = [Scale("happy", "sad"), Scale("nervous", "relaxed")]
 VIEWS = (0, 30, 90)
@@ -353,3 +359,14 @@ def test_read_schedule_refuses_shared_seeds_and_missing_file(tmp_path):
     with pytest.raises(ScheduleError, match=re.escape(f"{tmp_path}: cannot be read (Is a "
                                                       "directory)")):
         read_schedule(tmp_path)
+
+
+def test_large_studies_list_a_few_observer_ids():
+    from experiment.schedule import id_list
+
+    assert id_list(["01", "02", "03"]) == "01, 02, 03"
+    ids = [f"{k:03d}" for k in range(1, 301)]
+    assert id_list(ids) == "001, 002, 003, 004, 005, 006, …, 299, 300; 300 in all"
+    rows = make_schedule(300, parse_scales("happy:sad"), (0, 30, 90), seed=1)
+    assert balance_table(rows)[0].startswith(
+        "happy:sad: 300 observer(s) (001, 002, 003, 004, 005, 006, …, 299, 300; 300 in all); ")

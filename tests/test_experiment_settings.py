@@ -209,3 +209,16 @@ def test_the_settings_command_writes_the_documented_defaults(tmp_path, capsys):
     missing = tmp_path / "nowhere" / "lab.toml"
     assert eigenwalkers_main(["settings", "--out", str(missing)]) == 1
     assert "nowhere" in capsys.readouterr().err and not missing.parent.exists()
+
+
+@pytest.mark.parametrize(("n_trials", "stimulus_s", "blank_s", "text"), [
+    (80, 7.0, 3.0, "13 min"),      # the paper's session: 80 × 10 s = 800 s
+    (800, 7.0, 3.0, "2 h 13 min"),  # 8,000 s
+    (6, 7.0, 3.0, "1 min"),        # 60 s
+    (4, 0.5, 0.2, "3 s"),          # 2.8 s
+    (5, 0.5, 0.0, "3 s"),          # 2.5 s: halves round up, as the online page's Math.round
+])
+def test_least_duration_of_a_session(n_trials, stimulus_s, blank_s, text):
+    timing = replace_settings(load_settings(), timing={"stimulus_s": stimulus_s,
+                                                       "blank_s": blank_s}).timing
+    assert timing.least_duration(n_trials) == text

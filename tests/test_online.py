@@ -312,6 +312,20 @@ def test_full_session_with_simulated_clicks(study, chromium, tmp_path):
 
 
 @browser_test
+def test_the_first_screen_says_how_many_walkers_and_how_long(study, chromium):
+    """8 walkers × 3 sessions at 0.5 s + 0.6 s: 24 walkers, at least 26 s (as the lab's runner
+    says it, experiment.settings.Timing.least_duration)."""
+    assert load_settings(study["settings"]).timing.least_duration(24) == "26 s"
+    context = chromium.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto((study["out"] / "index.html").as_uri() + "?observer=01")
+    text = page.locator(".ew-message").inner_text()
+    context.close()
+    assert "You will see 24 walkers in 3 sessions, with a break between them: at least 26 s in " \
+           "all. Each walker is shown as a few moving dots." in text
+
+
+@browser_test
 def test_reload_mid_session_resumes_at_the_next_trial(study, chromium, tmp_path):
     context = chromium.new_context(viewport=VIEWPORT)
     page = context.new_page()
@@ -725,6 +739,7 @@ def test_virtual_chinrest_sets_the_pixels_per_degree(tmp_path, chromium):
     context = chromium.new_context(viewport=VIEWPORT)
     page = context.new_page()
     page.goto(out.as_uri() + "/index.html?observer=01")
+    assert "You will see 2 walkers: at least 1 s in all." in page.locator(".ew-message").inner_text()
     page.locator("button.ew-continue").click()
     card = page.locator("#item").bounding_box()  # drag the card's corner: 250 -> 323 px wide
     page.mouse.move(card["x"] + card["width"] - 3, card["y"] + card["height"] - 3)

@@ -25,6 +25,8 @@ from pathlib import Path
 from stimuli.outputs import write_folder
 from stimuli.viewer import WALKER_JS, script_json
 
+from ..schedule import id_list
+
 logger = logging.getLogger(__name__)
 
 HERE = Path(__file__).parent
@@ -39,7 +41,7 @@ eigenwalkers online study {study_id}: {n_observers} observer(s), {n_sessions} se
 '{set_name}' ({n_walkers} walkers). Written by eigenwalkers {version}.
 
 Run it
-- From this folder: open index.html?observer=01 in a browser (Chrome, Firefox, Edge, Safari). The
+- From this folder: open index.html?observer={first} in a browser (Chrome, Firefox, Edge, Safari). The
   answers stay in that browser; at the end (and after a reload) the page offers them as a CSV file.
 - On any static web host: upload the whole folder; give each observer the link
   .../index.html?observer=ID (the ids of the schedule: {observers}).
@@ -104,7 +106,7 @@ def export_study(out: Path | str, study: dict) -> Path:
             study_id=study["study_id"], n_observers=len(study["observers"]),
             n_sessions=len(sessions), set_name=study["walker_set"]["name"],
             n_walkers=study["walker_set"]["n_walkers"], version=study["software_version"],
-            observers=", ".join(study["observers"]),
+            first=study["observers"][0], observers=id_list(study["observers"]),
             participants=("This export has no list." if study.get("participants") is None else
                           f"This export lists {len(study['participants']['observers'])} "
                           "participant(s).")), encoding="utf-8")

@@ -224,6 +224,13 @@
     });
   }
 
+  function leastDuration(nTrials) {  // as experiment.settings.Timing.least_duration
+    const seconds = Math.round(nTrials * (S.timing.stimulus_s + S.timing.blank_s));
+    if (seconds < 60) return `${seconds} s`;
+    const minutes = Math.round(seconds / 60);
+    return minutes < 60 ? `${minutes} min` : `${Math.floor(minutes / 60)} h ${minutes % 60} min`;
+  }
+
   function keepFocus() {
     setTimeout(() => {
       if (document.activeElement === document.body) document.getElementById("ew-display").focus();
@@ -249,9 +256,12 @@
     if (!todo.length) return timeline;
     const first = todo[0].session;
     const nLeft = todo.reduce((sum, x) => sum + x.remaining.length, 0);
+    const sessions = todo.length === 1 ? (n === 1 ? "" : ` in session ${first.session} of ${n}`)
+      : todo.length === n ? ` in ${n} sessions, with a break between them`
+      : ` in the ${todo.length} of your ${n} sessions still to do, with a break between them`;
     timeline.push(message([
-      `You will see ${nLeft} walkers in ${todo.length} session(s) of ${n}. Each walker is shown as a ` +
-        "few moving dots.",
+      `You will see ${nLeft} walkers${sessions}: at least ${leastDuration(nLeft)} in all. Each ` +
+        "walker is shown as a few moving dots.",
       `Rate how ${first.scale.split(":")[0]} or ${first.scale.split(":")[1]} each walker looks by ` +
         `clicking one of the ${b.n_buttons} buttons at the top: the leftmost means most ` +
         `${first.left_label}, the rightmost most ${first.right_label}. You can change your choice ` +
