@@ -37,6 +37,8 @@ from scipy.linalg import eigh
 from stimuli.reference import DistanceReference, PopulationReference, ResidualReference
 from stimuli.space import EigenwalkerSpace
 
+from .downdate import LeaveOneOut
+
 logger = logging.getLogger(__name__)
 
 MAX_LOO_WALKERS = 200
@@ -99,11 +101,35 @@ def _leave_one_out(vectors: np.ndarray, k: int, chosen: np.ndarray) -> np.ndarra
     the walker lies at c = ρ y_i from the others' mean, and the others' scatter matrix is a
     rank-one downdate of the whole set's, S − ρ y_i y_iᵀ. Its top k eigenpairs (the others'
     eigenwalkers, variances λ/(n − 2)) give the scores s = Vᵀc, the distance and the residual
-    √(‖c‖² − ‖s‖²). When there are fewer walkers than dimensions the same is done on the others'
-    (n − 1) × (n − 1) Gram matrix, G_jl + (G_ij + G_il)/(n − 1) + G_ii/(n − 1)² with G = YYᵀ,
-    whose eigenvectors w give s = wᵀ(A c)/√μ, (A c)_j = ρ (G_ji + G_ii/(n − 1)); these small
-    matrices are decomposed in batches. Of a d × d scatter matrix only the top k eigenpairs are
-    computed (LAPACK's MRRR), once per walker left out.
+    √(‖c‖² − ‖s‖²). The eigenpairs of every walker come from one SVD of the whole set
+    (:class:`analysis.downdate.LeaveOneOut`); a walker whose solution fails its check is done by
+    :func:`_leave_one_out_direct`.
+    """
+    n, d = vectors.shape
+    y = vectors - vectors.mean(axis=0)
+    if not k < min(n, d):
+        return _leave_one_out_direct(vectors, k, chosen)
+    rho = n / (n - 1)
+    loo = LeaveOneOut(y)
+    values, vectors_k, ok = loo.solve(chosen, k)
+    scores = np.einsum("fr,frk->fk", rho * loo.scores[chosen], vectors_k)
+    out = np.column_stack([mahalanobis(scores, values / (n - 2)), np.sqrt(np.maximum(
+        rho ** 2 * np.sum(y[chosen] ** 2, axis=1) - np.sum(scores ** 2, axis=1), 0.0))])
+    if not ok.all():
+        logger.debug("Leave-one-out reference: %d of %d walkers decomposed directly",
+                     np.count_nonzero(~ok), chosen.size)
+        out[~ok] = _leave_one_out_direct(vectors, k, chosen[~ok])
+    return out
+
+
+def _leave_one_out_direct(vectors: np.ndarray, k: int, chosen: np.ndarray) -> np.ndarray:
+    """:func:`_leave_one_out` by decomposing each walker's downdated matrix.
+
+    When there are fewer walkers than dimensions the others' (n − 1) × (n − 1) Gram matrix is
+    decomposed, G_jl + (G_ij + G_il)/(n − 1) + G_ii/(n − 1)² with G = YYᵀ, whose eigenvectors w
+    give s = wᵀ(A c)/√μ, (A c)_j = ρ (G_ji + G_ii/(n − 1)); these small matrices are decomposed in
+    batches. Of a d × d scatter matrix only the top k eigenpairs are computed (LAPACK's MRRR),
+    once per walker left out.
     """
     n, d = vectors.shape
     y = vectors - vectors.mean(axis=0)

@@ -14,13 +14,16 @@ Two choices decide how honest a cross-validated figure is:
 The refitted spaces come from one scatter matrix: with Y the walkers' vectors minus their mean and a
 fold G of m walkers held out, the others' mean is ȳ = −Σ_G y / (n − m) and their scatter
 Σ_{j∉G} (y_j − ȳ)(y_j − ȳ)ᵀ is a rank-(m + 1) downdate of YᵀY; its leading eigenvectors are the
-fold's eigenwalkers. When fewer walkers than the 226 entries remain, the (n − m)² Gram matrix of
-the others is decomposed instead (the same eigenvectors, cheaper). Each fold costs one symmetric
-eigendecomposition of at most 226 × 226 instead of an SVD of the data.
+fold's eigenwalkers. Leave-one-out (m = 1) is a rank-one downdate, solved for every walker from one
+SVD of Y (:mod:`analysis.downdate`). For groups, or a walker whose solution fails its check, each
+fold's matrix is decomposed: when fewer walkers than the 226 entries remain, the (n − m)² Gram
+matrix of the others (the same eigenvectors, cheaper), else the 226 × 226 scatter matrix.
 
 Predictions of held-out walkers: in the fixed space by refitting c K = r without the fold (for
 leave-one-out exactly from the hat matrix, :func:`analysis.discriminant.fit_discriminant`); in a
-refitted space by fitting c K = r on the others' scores in that space.
+refitted space by fitting c K = r on the others' scores in that space (for leave-one-out, every
+walker's fit at once from the normal equations, which these centred orthogonal scores keep as
+accurate as least squares).
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stimuli.records import CrossValidation
+
+from .downdate import LeaveOneOut
 
 logger = logging.getLogger(__name__)
 
@@ -111,16 +116,30 @@ def refitted_scores(vectors: np.ndarray, k: int, folds: Folds) -> np.ndarray:
     y = y - y.mean(axis=0)
     n, d = y.shape
     out = np.empty((len(folds.indices), n, k))
-    scatter = y.T @ y
-    gram = y @ y.T
     for f, held in enumerate(folds.indices):
+        if n - held.size < k + 1:
+            raise ValueError(f"Holding out {folds.by} {folds.labels[f]!r} leaves {n - held.size} "
+                             f"walkers, too few for {k} eigenwalkers.")
+    todo = np.arange(len(folds.indices))
+    single = np.array([held.size == 1 for held in folds.indices])
+    if single.all() and k < min(n, d):  # one walker per fold: rank-one downdates, all at once
+        held = np.array([rows[0] for rows in folds.indices])
+        loo = LeaveOneOut(y)
+        _, vectors_k, ok = loo.solve(held, k)
+        # The others' mean lies at −yᵢ/(n − 1): walker j's scores are (zⱼ + zᵢ/(n − 1)) W.
+        shift = np.einsum("fr,frk->fk", loo.scores[held[ok]] / (n - 1), vectors_k[ok])
+        out[ok] = np.matmul(loo.scores, vectors_k[ok]) + shift[:, None, :]
+        todo = np.flatnonzero(~ok)
+        if todo.size:
+            logger.debug("Refitted spaces: %d of %d folds decomposed directly", todo.size, n)
+    scatter = gram = None
+    for f in todo:
+        held = folds.indices[f]
         keep = np.setdiff1d(np.arange(n), held)
         p = keep.size
-        if p < k + 1:
-            raise ValueError(f"Holding out {folds.by} {folds.labels[f]!r} leaves {p} walkers, too "
-                             f"few for {k} eigenwalkers.")
         centre = -y[held].sum(axis=0) / p  # the others' mean, in Y's coordinates
         if p < d:
+            gram = y @ y.T if gram is None else gram
             rest = np.ix_(keep, keep)
             inner = y[keep] @ centre
             g = gram[rest] - inner[:, None] - inner[None, :] + centre @ centre
@@ -128,6 +147,7 @@ def refitted_scores(vectors: np.ndarray, k: int, folds: Folds) -> np.ndarray:
             top = np.argsort(values)[::-1][:k]
             components = (y[keep] - centre).T @ (u[:, top] / np.sqrt(values[top]))
         else:
+            scatter = y.T @ y if scatter is None else scatter
             held_y = y[held]
             s = scatter - held_y.T @ held_y - p * np.outer(centre, centre)
             values, vecs = np.linalg.eigh(s)
@@ -171,16 +191,74 @@ def held_out_predictions(scores: np.ndarray, target: np.ndarray, rows: np.ndarra
     """
     k = scores.shape[1]
     out = np.empty(len(rows))
-    for f in np.unique(fold):
+    labels, counts = np.unique(fold, return_counts=True)
+    too_few = len(rows) - counts < k + 2
+    if too_few.any():
+        f = labels[np.argmax(too_few)]
+        raise ValueError(f"holding out fold {f} leaves {len(rows) - counts[np.argmax(too_few)]} "
+                         f"walkers, too few to fit {k} coefficients")
+    if fold_scores is not None and (counts == 1).all():  # leave-one-out: every fold at once
+        order = np.argsort(fold, kind="stable")
+        out[order] = _single_held_out(fold_scores, target, rows, order, fold[order])
+        return out
+    for f in labels:
         test = fold == f
-        if np.count_nonzero(~test) < k + 2:
-            raise ValueError(f"holding out fold {f} leaves {np.count_nonzero(~test)} walkers, too "
-                             f"few to fit {k} coefficients")
         if fold_scores is None:
             train_x, test_x = scores[~test], scores[test]
         else:
             train_x, test_x = fold_scores[f][rows[~test]], fold_scores[f][rows[test]]
         out[test] = _fit_predict(train_x, target[~test], test_x)
+    return out
+
+
+HELD_OUT_CHUNK = 64
+"""Folds whose least-squares fits are solved together by :func:`_single_held_out`."""
+
+MAX_CONDITION = 1e4
+"""Largest condition number of a fold's scaled normal equations solved as such (their error is
+about that times the machine epsilon); a fold above it is solved by least squares instead."""
+
+
+def _single_held_out(fold_scores: np.ndarray, target: np.ndarray, rows: np.ndarray,
+                     tests: np.ndarray, folds: np.ndarray) -> np.ndarray:
+    """Predictions of walkers ``tests`` (positions in ``rows``), each in its own fold's space.
+
+    Each fit is r = b₀ + K c over the others of ``rows``, from the normal equations of the centred
+    scores with columns scaled to unit length: the refitted spaces' scores of the training walkers
+    are centred and orthogonal, so these equations are as well conditioned as the least squares.
+    """
+    m = len(rows)
+    out = np.empty(len(tests))
+    for start in range(0, len(tests), HELD_OUT_CHUNK):
+        t, f = tests[start:start + HELD_OUT_CHUNK], folds[start:start + HELD_OUT_CHUNK]
+        c = np.arange(t.size)
+        x = fold_scores[f[:, None], rows[None, :]]  # (c, m, k)
+        test_x = x[c, t]
+        mean = (x.sum(axis=1) - test_x) / (m - 1)
+        mean_r = (target.sum() - target[t]) / (m - 1)
+        x -= mean[:, None, :]
+        x[c, t] = 0.0
+        centred_r = target[None, :] - mean_r[:, None]
+        centred_r[c, t] = 0.0
+        normal = np.matmul(x.transpose(0, 2, 1), x)
+        right = np.matmul(x.transpose(0, 2, 1), centred_r[:, :, None])[:, :, 0]
+        with np.errstate(divide="ignore"):
+            scale = 1.0 / np.sqrt(np.einsum("ckk->ck", normal))
+        finite = np.isfinite(scale).all(axis=1)  # else a score is constant over the others
+        scale[~finite] = 1.0
+        normal *= scale[:, :, None] * scale[:, None, :]
+        normal[~finite] = np.eye(normal.shape[1])
+        values = np.linalg.eigvalsh(normal)
+        good = finite & (values[:, 0] * MAX_CONDITION >= values[:, -1])
+        coefficients = np.zeros_like(right)
+        if good.any():
+            coefficients[good] = np.linalg.solve(normal[good], (right * scale)[good][:, :, None]
+                                                 )[:, :, 0] * scale[good]
+        out[start:start + t.size] = mean_r + np.sum((test_x - mean) * coefficients, axis=1)
+        for i in np.flatnonzero(~good):
+            train = np.delete(np.arange(m), t[i])
+            out[start + i] = _fit_predict(fold_scores[f[i]][rows[train]], target[train],
+                                          fold_scores[f[i]][rows[t[i]]][None])[0]
     return out
 
 
