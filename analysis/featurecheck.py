@@ -88,6 +88,27 @@ def _p_values(transformed: np.ndarray, mean: np.ndarray, sd: np.ndarray, n: int
     return p, np.minimum(1.0, p.shape[-1] * p.min(axis=-1))
 
 
+def _loo_family_p(transformed: np.ndarray, flag_p: float) -> np.ndarray:
+    """Each training walker's family-wise p against the mean and SD of the others.
+
+    The others' mean and sum of squares are the whole set's minus the walker's share; a walker
+    whose p lies within 1e-9 (relative) of ``flag_p``, where rounding could decide, is computed
+    from the others' values themselves.
+    """
+    n = len(transformed)
+    mean = transformed.mean(axis=0)
+    deviation = transformed - mean
+    squares = np.sum(deviation ** 2, axis=0)
+    others_mean = mean - deviation / (n - 1)
+    others_sd = np.sqrt(np.maximum(squares - deviation ** 2 * n / (n - 1), 0.0) / (n - 2))
+    _, family = _p_values(transformed, others_mean, others_sd, n - 1)
+    for i in np.flatnonzero(np.abs(family - flag_p) <= 1e-9 * flag_p):
+        others = np.delete(transformed, i, axis=0)
+        _, family[i] = _p_values(transformed[i], others.mean(axis=0),
+                                 others.std(axis=0, ddof=1), n - 1)
+    return family
+
+
 def feature_reference(vectors: np.ndarray, *, flag_p: float, height: bool = True
                       ) -> FeatureReference:
     """The training walkers' features and the check's false-alarm rate, each left out in turn.
@@ -126,13 +147,7 @@ def feature_reference(vectors: np.ndarray, *, flag_p: float, height: bool = True
                        for column in (values / scales).T], -LAMBDA_BOUND, LAMBDA_BOUND)
     transformed = _transform(values, scales, lambdas)
     n = len(values)
-    flagged = 0
-    for i in range(n):
-        others = np.delete(transformed, i, axis=0)
-        _, family = _p_values(transformed[i], others.mean(axis=0), others.std(axis=0, ddof=1),
-                              n - 1)
-        flagged += bool(family < flag_p)
-    rate = flagged / n
+    rate = np.count_nonzero(_loo_family_p(transformed, flag_p) < flag_p) / n
     logger.info("Per-feature range check: %d features; %.1f%% of the training walkers, each left "
                 "out, are flagged at family-wise p < %g", len(names), 100 * rate, flag_p)
     return FeatureReference(names=names, transform="box-cox", scales=tuple(scales.tolist()),

@@ -13,9 +13,12 @@ observers x walkers):
 
 With ``--figures`` the first case's PNG figures and GIF animations are timed too. Figures are
 medians over ``--repeats`` runs (the processes of a case alternate with the other cases').
+With ``--clock cpu`` every stage is timed in CPU time of the process instead of wall time (the
+pipeline's stage clock is replaced by ``time.process_time``): on a busy machine, the time each
+stage needs on one core of its own.
 
 Run: ``.venv/bin/python benchmarks/bench_analysis.py [--cases 6x80 6x800 1000x80] [--threads 1]
-[--repeats 1] [--keep DIR]``
+[--repeats 1] [--keep DIR] [--clock wall|cpu]``
 """
 
 from __future__ import annotations
@@ -38,26 +41,31 @@ sys.path.insert(0, {here!r})
 from common import blas_threads
 from pathlib import Path
 folder, permutations = Path(sys.argv[1]), int(sys.argv[2])
-threads, figures = int(sys.argv[3]), sys.argv[4] == "1"
+threads, figures, cpu = int(sys.argv[3]), sys.argv[4] == "1", sys.argv[5] == "cpu"
+clock = time.process_time if cpu else time.perf_counter
 with blas_threads(threads):
     from analysis.output import write_outputs
     from analysis.pipeline import run_analysis
-    start, start_cpu = time.perf_counter(), time.process_time()
+    if cpu:
+        import types
+        import analysis.pipeline
+        analysis.pipeline.time = types.SimpleNamespace(perf_counter=time.process_time)
+    start, start_cpu = clock(), time.process_time()
     analysis = run_analysis(folder / "ratings", folder / "walkers", n_permutations=permutations,
                             include_simulated=True, progress=False)
-    compute = time.perf_counter() - start
-    start = time.perf_counter()
+    compute = clock() - start
+    start = clock()
     write_outputs(analysis, folder / f"out-{{time.monotonic_ns()}}", figures=False)
-    timings = dict(analysis.timings, **{{"write tables+report": time.perf_counter() - start}})
+    timings = dict(analysis.timings, **{{"write tables+report": clock() - start}})
     timings["total (no figures)"] = compute + timings["write tables+report"]
     timings["CPU total (no figures)"] = time.process_time() - start_cpu
     if figures:
-        start = time.perf_counter()
+        start = clock()
         write_outputs(analysis, folder / f"png-{{time.monotonic_ns()}}", figures=True, animations=False)
-        timings["PNG figures (extra)"] = time.perf_counter() - start - timings["write tables+report"]
-        start = time.perf_counter()
+        timings["PNG figures (extra)"] = clock() - start - timings["write tables+report"]
+        start = clock()
         write_outputs(analysis, folder / f"gif-{{time.monotonic_ns()}}", figures=True, animations=True)
-        timings["GIF animations (extra)"] = (time.perf_counter() - start
+        timings["GIF animations (extra)"] = (clock() - start
             - timings["PNG figures (extra)"] - timings["write tables+report"])
 print(json.dumps({{"timings": timings, "ratings": int(len(analysis.ratings.trials)),
                   "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
@@ -78,10 +86,11 @@ def make_study(folder: Path, n_observers: int, n_walkers: int) -> None:
                    seed=2, walker_set_dir=walkers)
 
 
-def run_case(folder: Path, permutations: int, threads: int, figures: bool) -> dict:
+def run_case(folder: Path, permutations: int, threads: int, figures: bool, clock: str = "wall"
+             ) -> dict:
     child = CHILD.format(here=str(Path(__file__).resolve().parent))
     result = subprocess.run([sys.executable, "-c", child, str(folder), str(permutations),
-                             str(threads), "1" if figures else "0"],
+                             str(threads), "1" if figures else "0", clock],
                             check=True, capture_output=True, text=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -94,6 +103,8 @@ def main() -> None:
     parser.add_argument("--keep", type=Path,
                         help="write the studies here and keep them; a study already there is "
                              "used again (writing 1000x80 takes minutes)")
+    parser.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                        help="time the stages in wall time (default) or CPU time of the process")
     add_options(parser, repeats=1)
     args = parser.parse_args()
     with blas_threads(args.threads):
@@ -117,7 +128,8 @@ def main() -> None:
             for i, case in enumerate(cases):
                 folder = root / f"{case[0]}x{case[1]}"
                 results[case].append(run_case(folder, args.permutations, args.threads,
-                                              args.figures and i == 0 and repeat == 0))
+                                              args.figures and i == 0 and repeat == 0,
+                                              args.clock))
     totals = {}
     for (observers, walkers), runs in results.items():
         stages = {name: statistics.median(r["timings"][name] for r in runs if name in r["timings"])
@@ -125,6 +137,7 @@ def main() -> None:
         totals[(observers, walkers)] = stages["total (no figures)"]
         print(f"\n{observers} observers x 3 sessions x {walkers} walkers: {runs[0]['ratings']} "
               f"ratings, {args.permutations} permutations, median of {len(runs)} run(s), "
+              f"{'CPU' if args.clock == 'cpu' else 'wall'} time per stage, "
               f"peak {max(r['peak_mib'] for r in runs):.0f} MiB")
         for name, seconds in stages.items():
             print(f"  {name:<24} {seconds:8.3f} s")

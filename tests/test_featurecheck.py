@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.featurecheck import check_features, feature_reference
+from analysis.featurecheck import _loo_family_p, _p_values, check_features, feature_reference
 from stimuli.importers import import_walker_set
 from stimuli.linear import fit_walkers
 from stimuli.size import scale_positions
@@ -76,3 +76,19 @@ def test_cmu_bvh_walkers_are_flagged_for_their_shoulders(default_set):
     amc, _ = import_walker_set("amc", [CMU / "35_01.amc"])
     flagged, _, words = check_features(reference, np.array([lw.vector for lw in fit_walkers(amc)]))
     assert "shoulder width" not in words[0]
+
+
+def test_the_left_out_p_values_equal_refitting_without_each_walker(rng):
+    """The others' mean and SD from the whole set's, against recomputing them from the others'
+    values; a walker whose p sits at the threshold is computed from the others' values."""
+    transformed = rng.normal(0, 1, (60, 10)) * rng.uniform(0.5, 3, 10) + rng.normal(0, 5, 10)
+    transformed[7, 2] = 4.5  # an outlier, so that some p values are small
+
+    def direct(i):
+        others = np.delete(transformed, i, axis=0)
+        return _p_values(transformed[i], others.mean(axis=0), others.std(axis=0, ddof=1), 59)[1]
+
+    expected = np.array([direct(i) for i in range(60)])
+    np.testing.assert_allclose(_loo_family_p(transformed, 0.01), expected, rtol=1e-10)
+    at_threshold = _loo_family_p(transformed, float(expected[7]))
+    assert at_threshold[7] == expected[7]

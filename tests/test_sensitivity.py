@@ -7,7 +7,12 @@ import pytest
 
 from analysis.describe import describe_axis
 from analysis.discriminant import make_axis
-from analysis.sensitivity import k_range, k_sensitivity
+from analysis.sensitivity import (
+    _leave_one_out,
+    _leave_one_out_nested,
+    k_range,
+    k_sensitivity,
+)
 from analysis.validation import plan_validation
 from stimuli.records import AxisMetrics, permutation_p_text
 from stimuli.space import EigenwalkerSpace
@@ -57,6 +62,30 @@ def test_sensitivity_at_the_chosen_k_is_the_axes_own_figure(walkers, rng):
     assert table.loc[table["chosen"], "value"].iloc[0] == pytest.approx(
         axis.metrics.cross_validation("group", "fixed").r, rel=1e-9)
     assert set(table["validation"]) == {"leave-one-subject-out"}
+
+
+def test_every_k_from_one_qr_equals_its_own_fit(walkers, rng):
+    """The nested hat matrices give each k's leave-one-out predictions; a k whose columns are
+    not of full rank (a repeated column here) falls back to the k's own SVD, and a k that leaves a
+    walker with leverage 1 gives NaN, as before."""
+    scores = EigenwalkerSpace(20).fit(walkers).scores_
+    target = scores[:, :3] @ [1.0, -0.5, 0.2] + rng.normal(0, 3, 30)
+    ks = list(range(3, 21))
+    nested = _leave_one_out_nested(scores, target, ks)
+    for k in ks:
+        np.testing.assert_allclose(nested[k], _leave_one_out(scores[:, :k], target), rtol=1e-10,
+                                   atol=1e-12)
+    repeated = np.column_stack([scores[:, :4], scores[:, 3], scores[:, 4:8]])
+    nested = _leave_one_out_nested(repeated, target, [4, 5, 6, 9])
+    for k in (4, 5, 6, 9):
+        np.testing.assert_allclose(nested[k], _leave_one_out(repeated[:, :k], target),
+                                   rtol=1e-10, atol=1e-12)
+    spike = scores[:, :4].copy()
+    spike[:, 3] = 0.0
+    spike[5, 3] = 1.0
+    nested = _leave_one_out_nested(spike, target, [3, 4])
+    assert np.isfinite(nested[3]).all() and np.isnan(nested[4]).all()
+    assert np.isnan(_leave_one_out(spike, target)).all()
 
 
 def test_description_flags_alphas_beyond_the_training_walkers(walkers, rng):
