@@ -31,7 +31,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -165,7 +165,8 @@ def _fit_predict(train_scores: np.ndarray, train_target: np.ndarray, test_scores
 
 
 def held_out_predictions(scores: np.ndarray, target: np.ndarray, rows: np.ndarray,
-                         fold: np.ndarray, fold_scores: np.ndarray | None = None) -> np.ndarray:
+                         fold: np.ndarray, fold_scores: np.ndarray | None = None, *,
+                         cache: dict | None = None) -> np.ndarray:
     """Each walker of an axis predicted with its fold held out.
 
     Parameters
@@ -179,6 +180,10 @@ def held_out_predictions(scores: np.ndarray, target: np.ndarray, rows: np.ndarra
         Their folds (:meth:`Folds.fold_of`).
     fold_scores : ndarray, shape (n_folds, n, k), optional
         :func:`refitted_scores`: predict in the space refitted without each fold instead.
+    cache : dict, optional
+        Keeps the leave-one-out normal equations of ``fold_scores`` for the next axis with the
+        same walkers (:attr:`ValidationPlan.cache`); only for the ``fold_scores`` it was filled
+        with.
 
     Returns
     -------
@@ -198,9 +203,13 @@ def held_out_predictions(scores: np.ndarray, target: np.ndarray, rows: np.ndarra
         raise ValueError(f"holding out fold {f} leaves {len(rows) - counts[np.argmax(too_few)]} "
                          f"walkers, too few to fit {k} coefficients")
     if fold_scores is not None and (counts == 1).all():  # leave-one-out: every fold at once
-        order = np.argsort(fold, kind="stable")
-        out[order] = _single_held_out(fold_scores, target, rows, order, fold[order])
-        return out
+        key = (np.asarray(rows).tobytes(), np.asarray(fold).tobytes())
+        design = cache.get(key) if cache is not None else None
+        if design is None:
+            design = _LooDesign(fold_scores, rows, fold)
+            if cache is not None:
+                cache[key] = design
+        return design.predict(fold_scores, target)
     for f in labels:
         test = fold == f
         if fold_scores is None:
@@ -212,54 +221,74 @@ def held_out_predictions(scores: np.ndarray, target: np.ndarray, rows: np.ndarra
 
 
 HELD_OUT_CHUNK = 64
-"""Folds whose least-squares fits are solved together by :func:`_single_held_out`."""
+"""Folds whose normal equations :class:`_LooDesign` forms together."""
 
 MAX_CONDITION = 1e4
 """Largest condition number of a fold's scaled normal equations solved as such (their error is
 about that times the machine epsilon); a fold above it is solved by least squares instead."""
 
 
-def _single_held_out(fold_scores: np.ndarray, target: np.ndarray, rows: np.ndarray,
-                     tests: np.ndarray, folds: np.ndarray) -> np.ndarray:
-    """Predictions of walkers ``tests`` (positions in ``rows``), each in its own fold's space.
+class _LooDesign:
+    """The normal equations of walkers ``rows``, each left out of its own fold's space.
 
     Each fit is r = b₀ + K c over the others of ``rows``, from the normal equations of the centred
     scores with columns scaled to unit length: the refitted spaces' scores of the training walkers
     are centred and orthogonal, so these equations are as well conditioned as the least squares.
+    They depend on the walkers only, so the axes with the same walkers share them; each axis adds
+    its right-hand sides, Σ_others x (r − r̄).
     """
-    m = len(rows)
-    out = np.empty(len(tests))
-    for start in range(0, len(tests), HELD_OUT_CHUNK):
-        t, f = tests[start:start + HELD_OUT_CHUNK], folds[start:start + HELD_OUT_CHUNK]
-        c = np.arange(t.size)
-        x = fold_scores[f[:, None], rows[None, :]]  # (c, m, k)
-        test_x = x[c, t]
-        mean = (x.sum(axis=1) - test_x) / (m - 1)
-        mean_r = (target.sum() - target[t]) / (m - 1)
-        x -= mean[:, None, :]
-        x[c, t] = 0.0
-        centred_r = target[None, :] - mean_r[:, None]
-        centred_r[c, t] = 0.0
-        normal = np.matmul(x.transpose(0, 2, 1), x)
-        right = np.matmul(x.transpose(0, 2, 1), centred_r[:, :, None])[:, :, 0]
-        with np.errstate(divide="ignore"):
-            scale = 1.0 / np.sqrt(np.einsum("ckk->ck", normal))
-        finite = np.isfinite(scale).all(axis=1)  # else a score is constant over the others
-        scale[~finite] = 1.0
-        normal *= scale[:, :, None] * scale[:, None, :]
-        normal[~finite] = np.eye(normal.shape[1])
-        values = np.linalg.eigvalsh(normal)
-        good = finite & (values[:, 0] * MAX_CONDITION >= values[:, -1])
+
+    def __init__(self, fold_scores: np.ndarray, rows: np.ndarray, fold: np.ndarray):
+        rows, fold = np.asarray(rows), np.asarray(fold)
+        m, k = len(rows), fold_scores.shape[2]
+        self.rows, self.fold = rows, fold
+        self.test_x = np.empty((m, k))
+        self.mean = np.empty((m, k))
+        self.sums = np.empty((m, k))
+        self.scale = np.empty((m, k))
+        self.normal = np.empty((m, k, k))
+        finite = np.empty(m, dtype=bool)
+        for start in range(0, m, HELD_OUT_CHUNK):
+            part = slice(start, start + HELD_OUT_CHUNK)
+            t = np.arange(start, min(start + HELD_OUT_CHUNK, m))
+            c = np.arange(t.size)
+            x = fold_scores[fold[t][:, None], rows[None, :]]  # (c, m, k)
+            self.test_x[part] = test_x = x[c, t]
+            self.sums[part] = sums = x.sum(axis=1)
+            self.mean[part] = mean = (sums - test_x) / (m - 1)
+            x -= mean[:, None, :]
+            x[c, t] = 0.0
+            normal = np.matmul(x.transpose(0, 2, 1), x)
+            with np.errstate(divide="ignore"):
+                scale = 1.0 / np.sqrt(np.einsum("ckk->ck", normal))
+            finite[part] = ok = np.isfinite(scale).all(axis=1)  # else a score is constant
+            scale[~ok] = 1.0
+            normal *= scale[:, :, None] * scale[:, None, :]
+            normal[~ok] = np.eye(k)
+            self.scale[part], self.normal[part] = scale, normal
+        values = np.linalg.eigvalsh(self.normal)
+        self.good = finite & (values[:, 0] * MAX_CONDITION >= values[:, -1])
+
+    def predict(self, fold_scores: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The held-out prediction of every walker of ``rows``, for the target values ``target``."""
+        rows, fold, good = self.rows, self.fold, self.good
+        m = len(rows)
+        mean_r = (target.sum() - target) / (m - 1)
+        full = np.zeros(fold_scores.shape[1])
+        full[rows] = target
+        products = (full @ fold_scores)[fold]  # Σ_rows x r in each walker's fold
+        right = (products - mean_r[:, None] * self.sums
+                 - self.test_x * (target - mean_r)[:, None])
         coefficients = np.zeros_like(right)
         if good.any():
-            coefficients[good] = np.linalg.solve(normal[good], (right * scale)[good][:, :, None]
-                                                 )[:, :, 0] * scale[good]
-        out[start:start + t.size] = mean_r + np.sum((test_x - mean) * coefficients, axis=1)
+            coefficients[good] = np.linalg.solve(
+                self.normal[good], (right * self.scale)[good][:, :, None])[:, :, 0] * self.scale[good]
+        out = mean_r + np.sum((self.test_x - self.mean) * coefficients, axis=1)
         for i in np.flatnonzero(~good):
-            train = np.delete(np.arange(m), t[i])
-            out[start + i] = _fit_predict(fold_scores[f[i]][rows[train]], target[train],
-                                          fold_scores[f[i]][rows[t[i]]][None])[0]
-    return out
+            train = np.delete(np.arange(m), i)
+            out[i] = _fit_predict(fold_scores[fold[i]][rows[train]], target[train],
+                                  fold_scores[fold[i]][rows[i]][None])[0]
+        return out
 
 
 def summarise(predictions: np.ndarray, target: np.ndarray, fold: np.ndarray, *, folds: Folds,
@@ -288,6 +317,9 @@ class ValidationPlan:
     group_scores : ndarray, shape (n_groups, n, k), or None
     groups : ndarray of str, shape (n,), or None
         Each walker's group (for permutations across groups).
+    cache : dict
+        The leave-one-out normal equations in ``walker_scores`` of the axes validated so far, by
+        their walkers (:func:`held_out_predictions`).
     """
 
     walker: Folds
@@ -295,6 +327,7 @@ class ValidationPlan:
     group: Folds | None = None
     group_scores: np.ndarray | None = None
     groups: np.ndarray | None = None
+    cache: dict = field(default_factory=dict, repr=False)
 
 
 def plan_validation(vectors: np.ndarray, k: int, walker_ids: Sequence[str], *,
@@ -346,7 +379,8 @@ def validate_axis(plan: ValidationPlan, scores: np.ndarray, target: np.ndarray, 
     """
     n = plan.walker_scores.shape[1]
     fold = plan.walker.fold_of(n)[rows]
-    refitted = held_out_predictions(scores, target, rows, fold, plan.walker_scores)
+    refitted = held_out_predictions(scores, target, rows, fold, plan.walker_scores,
+                                    cache=plan.cache)
     figures = [summarise(loo_predictions, target, fold, folds=plan.walker, space="fixed",
                          binary=binary),
                summarise(refitted, target, fold, folds=plan.walker, space="refitted",

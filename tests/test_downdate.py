@@ -87,9 +87,20 @@ def test_leave_one_out_fits_at_once_equal_one_least_squares_fit_each(rng, subset
     rows = np.sort(rng.choice(n, 90, replace=False)) if subset else np.arange(n)
     target = fold_scores[0][rows] @ rng.normal(size=k) + rng.normal(0, 5, rows.size)
     fold = folds.fold_of(n)[rows]
-    new = held_out_predictions(fold_scores[0][rows], target, rows, fold, fold_scores)
+    cache = {}
+    new = held_out_predictions(fold_scores[0][rows], target, rows, fold, fold_scores,
+                               cache=cache)
     np.testing.assert_allclose(new, _loop(fold_scores, target, rows, fold), rtol=1e-11,
                                atol=1e-12 * np.abs(target).max())
+    # A second axis of the same walkers reuses the normal equations: the same as without them.
+    other = 3.5 + rng.normal(0, 1, rows.size)
+    again = held_out_predictions(fold_scores[0][rows], other, rows, fold, fold_scores,
+                                 cache=cache)
+    assert len(cache) == 1
+    np.testing.assert_array_equal(again, held_out_predictions(fold_scores[0][rows], other, rows,
+                                                              fold, fold_scores))
+    np.testing.assert_allclose(again, _loop(fold_scores, other, rows, fold), rtol=1e-11,
+                               atol=1e-12 * np.abs(other).max())
 
 
 def test_an_ill_conditioned_fold_is_solved_by_least_squares(rng):
