@@ -127,8 +127,9 @@ def refitted_scores(vectors: np.ndarray, k: int, folds: Folds) -> np.ndarray:
         loo = LeaveOneOut(y)
         _, vectors_k, ok = loo.solve(held, k)
         # The others' mean lies at −yᵢ/(n − 1): walker j's scores are (zⱼ + zᵢ/(n − 1)) W.
-        shift = np.einsum("fr,frk->fk", loo.scores[held[ok]] / (n - 1), vectors_k[ok])
-        out[ok] = np.matmul(loo.scores, vectors_k[ok]) + shift[:, None, :]
+        for f in np.array_split(np.flatnonzero(ok), max(1, n // 64)):  # bounded temporaries
+            shift = np.einsum("fr,frk->fk", loo.scores[held[f]] / (n - 1), vectors_k[f])
+            out[f] = np.matmul(loo.scores, vectors_k[f]) + shift[:, None, :]
         todo = np.flatnonzero(~ok)
         if todo.size:
             logger.debug("Refitted spaces: %d of %d folds decomposed directly", todo.size, n)
