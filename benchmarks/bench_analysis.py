@@ -2,12 +2,12 @@
 
 Each case is a study of simulated observers (half on each of two scales, every walker once per
 session, three sessions from 0°, 30° and 90°) of N random walkers (10 gait cycles at 120 Hz),
-written to a temporary folder first. The analysis (``analysis.pipeline.run_analysis``, 1,000
-permutations per axis) and writing its tables, axes.json and report without figures
-(``analysis.output.write_outputs``) then run in a fresh process, which reports the time of each
-stage (wall time) and its own peak memory (imports included), and the CPU time of the whole (one
-BLAS thread: the time on one core of its own, however busy the machine). Cases (``--cases``,
-observers x walkers):
+written to a temporary folder first (or ``--keep``'s, which is then only read). The analysis
+(``analysis.pipeline.run_analysis``, 1,000 permutations per axis) and writing its tables,
+axes.json and report without figures (``analysis.output.write_outputs``, into a temporary folder)
+then run in a fresh process, which reports the time of each stage (wall time) and its own peak
+memory (imports included), and the CPU time of the whole (one BLAS thread: the time on one core of
+its own, however busy the machine). Cases (``--cases``, observers x walkers):
 
 - ``6x80``: the seed's study; ``6x800``: ten times the walkers; ``1000x80``: an online study.
 
@@ -36,14 +36,15 @@ import numpy as np
 from common import add_options, blas_configuration, blas_threads, machine_load
 
 CHILD = """
-import json, resource, sys, time
+import json, resource, sys, tempfile, time
 sys.path.insert(0, {here!r})
 from common import blas_threads
 from pathlib import Path
 folder, permutations = Path(sys.argv[1]), int(sys.argv[2])
 threads, figures, cpu = int(sys.argv[3]), sys.argv[4] == "1", sys.argv[5] == "cpu"
 clock = time.process_time if cpu else time.perf_counter
-with blas_threads(threads):
+with blas_threads(threads), tempfile.TemporaryDirectory() as scratch:
+    outputs = Path(scratch)  # the study folder is only read
     from analysis.output import write_outputs
     from analysis.pipeline import run_analysis
     if cpu:
@@ -55,16 +56,16 @@ with blas_threads(threads):
                             include_simulated=True, progress=False)
     compute = clock() - start
     start = clock()
-    write_outputs(analysis, folder / f"out-{{time.monotonic_ns()}}", figures=False)
+    write_outputs(analysis, outputs / "out", figures=False)
     timings = dict(analysis.timings, **{{"write tables+report": clock() - start}})
     timings["total (no figures)"] = compute + timings["write tables+report"]
     timings["CPU total (no figures)"] = time.process_time() - start_cpu
     if figures:
         start = clock()
-        write_outputs(analysis, folder / f"png-{{time.monotonic_ns()}}", figures=True, animations=False)
+        write_outputs(analysis, outputs / "png", figures=True, animations=False)
         timings["PNG figures (extra)"] = clock() - start - timings["write tables+report"]
         start = clock()
-        write_outputs(analysis, folder / f"gif-{{time.monotonic_ns()}}", figures=True, animations=True)
+        write_outputs(analysis, outputs / "gif", figures=True, animations=True)
         timings["GIF animations (extra)"] = (clock() - start
             - timings["PNG figures (extra)"] - timings["write tables+report"])
 print(json.dumps({{"timings": timings, "ratings": int(len(analysis.ratings.trials)),
