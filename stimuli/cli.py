@@ -441,13 +441,20 @@ def cmd_attributes(args: argparse.Namespace) -> int:
 
 
 def cmd_make_default(args: argparse.Namespace) -> int:
-    from .population import DEFAULT_SEED, ensure_default_set, make_population, write_population
+    from .population import (
+        DEFAULT_SEED,
+        MAX_WALKERS,
+        MIN_WALKERS,
+        ensure_default_set,
+        make_population,
+        write_population,
+    )
 
     started = time.monotonic()
     if args.bundled:
-        if args.out or args.seed is not None:
-            raise CommandError("--bundled writes the bundled set with the default seed; give "
-                               "either --bundled or --out [--seed].")
+        if args.out or args.seed is not None or args.walkers is not None:
+            raise CommandError("--bundled writes the bundled set of 80 walkers with the default "
+                               "seed; give either --bundled or --out [--seed] [--walkers N].")
         folder, made = ensure_default_set()
         status = "generated" if made else "already present, checked"
         print(f"default walker set {folder}: {status} ({time.monotonic() - started:.1f} s)")
@@ -459,7 +466,11 @@ def cmd_make_default(args: argparse.Namespace) -> int:
                            "data/walkers/default of a checkout, else the user data folder).")
     seed = DEFAULT_SEED if args.seed is None else args.seed
     out = _new_set_folder(args.out)
-    population = make_population(seed=seed)
+    n = 80 if args.walkers is None else args.walkers
+    if not MIN_WALKERS <= n <= MAX_WALKERS:
+        raise CommandError(f"--walkers {n}: the generator makes {MIN_WALKERS} to {MAX_WALKERS} "
+                           "walkers.")
+    population = make_population(seed=seed, n_female=(n + 1) // 2, n_male=n // 2)
     write_population(population, out)
     counts = population.walker_set.attributes["sex"].value_counts()
     print(f"wrote {len(population.walker_set)} synthetic walkers ({counts.get('female', 0)} "
@@ -663,9 +674,12 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
         description="Generate the default walker population: 80 synthetic walkers (40 female, "
                     "40 male) built from anthropometric proportions and the joint-angle "
                     "kinematics of real CMU walks, with latent traits in latent_traits.csv. See "
-                    "data/walkers/default/README.md. The same seed gives the same bytes.")
+                    "data/walkers/default/README.md. The same seed gives the same bytes. With "
+                    "--out, --walkers N makes a larger (or smaller) set of the same population.")
     default.add_argument("--out", metavar="SET_DIR", help="new or empty folder")
     default.add_argument("--seed", type=seed, help="random seed (default: the bundled set's)")
+    default.add_argument("--walkers", type=whole_number(0), metavar="N",
+                         help="walkers to make with --out, half female, half male (default 80)")
     default.add_argument("--bundled", action="store_true",
                          help="generate the default set if it is not there yet: in "
                               "data/walkers/default of a checkout, else in the user data folder "

@@ -22,6 +22,7 @@ from stimuli.population import DEFAULT_SET_DIR, ensure_default_set, load_cmu_gai
 from stimuli.population_report import population_summary
 from stimuli.skeleton import JOINT_INDEX as J
 from stimuli.space import EigenwalkerSpace
+from stimuli.walkerset import read_walker_set
 
 
 @pytest.fixture(scope="module")
@@ -253,6 +254,24 @@ def test_make_default_command_errors(tmp_path, capsys):
     assert "give --out SET_DIR (or --bundled" in capsys.readouterr().err
     assert main(["make-default", "--bundled", "--seed", "3"]) == 1
     assert "give either --bundled or --out [--seed]" in capsys.readouterr().err
+    assert main(["make-default", "--bundled", "--walkers", "30"]) == 1
+    assert ("--bundled writes the bundled set of 80 walkers with the default seed; give either "
+            "--bundled or --out [--seed] [--walkers N].") in capsys.readouterr().err
+    for n in ("1", "10001"):
+        assert main(["make-default", "--out", str(tmp_path / "n"), "--walkers", n]) == 1
+        assert f"--walkers {n}: the generator makes 2 to 10000 walkers." in capsys.readouterr().err
+    assert not (tmp_path / "n").exists()
+
+
+def test_make_default_makes_a_set_of_any_size(tmp_path, capsys):
+    """--walkers N: a larger (here smaller) set of the same population, its latent traits too."""
+    assert main(["make-default", "--out", str(tmp_path / "w31"), "--walkers", "31", "--seed",
+                 "4"]) == 0
+    assert "wrote 31 synthetic walkers (16 female, 15 male; seed 4)" in capsys.readouterr().out
+    walkers = read_walker_set(tmp_path / "w31")
+    assert walkers.ids == [f"d{k:03d}" for k in range(1, 32)]
+    traits = pd.read_csv(tmp_path / "w31" / "latent_traits.csv")
+    assert traits["walker_id"].tolist() == walkers.ids
 
 
 def test_gait_model_round_trip(rng):
