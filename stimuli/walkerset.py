@@ -366,12 +366,23 @@ PARSED_CACHE_BYTES = 256 * 2**20
 many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap."""
 
 
+def _content_key(raw: bytes) -> bytes:
+    """The cache key of a file's bytes: SHA-256, which CPUs with SHA extensions hash at about
+    1.4 GB/s (blake2b: 0.8 GB/s)."""
+    return hashlib.sha256(raw).digest()[:16]
+
+
 def read_trajectory(path: Path | str, walker_id: str | None = None, *,
                     cache: bool = True) -> Walker:
     """Read and check one trajectory file.
 
     A file whose bytes were read and checked before in this process is not parsed again (unless
     ``cache`` is false); the walker returned holds copies.
+
+    A file in the layout :func:`write_walker_set` writes is parsed by a quicker route
+    (:func:`_plain_values`); any other file, and every damaged one, by the checked reader
+    (:func:`_checked_values`), whose messages name the line and the column. Both give the same
+    numbers, bit for bit.
 
     Raises
     ------
@@ -384,42 +395,20 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
     path = Path(path)
     if walker_id is None:
         walker_id = path.name.removesuffix(".gz").removesuffix(".csv")
-    key = None
+    raw = key = None
     if cache:
         try:
-            key = hashlib.blake2b(path.read_bytes(), digest_size=16).digest()
+            raw = path.read_bytes()
         except OSError as err:
             raise unreadable_file(path, err) from err
+        key = _content_key(raw)
         if key in _PARSED:
             _PARSED.move_to_end(key)
             time_s, positions = _PARSED[key]
             return Walker(walker_id, time_s.copy(), positions.copy())
-    try:
-        with _open_text(path) as handle:
-            first = handle.readline()
-    except UNREADABLE as err:
-        raise unreadable_file(path, err) from err
-    header = [h.strip() for h in next(csv.reader([first]), [])]
-    expected = list(TRAJECTORY_COLUMNS)
-    for i, name in enumerate(expected):
-        if name not in header:
-            raise WalkerSetError(path, "missing column; expected time_s then <joint>_x, _y, _z "
-                                       "for the 15 joints in order", line=1, column=name)
-        if header[i] != name:
-            raise WalkerSetError(path, f"column {i + 1} is {header[i]!r}, expected {name!r}",
-                                 line=1, column=header[i])
-    if len(header) > len(expected):
-        raise WalkerSetError(path, "unexpected extra column", line=1, column=header[len(expected)])
-    try:
-        table = pd.read_csv(path, dtype=float, engine="c", skipinitialspace=True)
-    except (EOFError, OSError, zlib.error) as err:
-        raise unreadable_file(path, err) from err
-    except (ValueError, pd.errors.ParserError):
-        raise _locate_bad_cell(path, header) from None
-    values = table.to_numpy()
-    if (not np.isfinite(values).all() or (np.abs(values[:, 0]) > MAX_ABS_TIME_S).any()
-            or (np.abs(values[:, 1:]) > MAX_ABS_COORDINATE_MM).any()):
-        raise _locate_bad_cell(path, header)
+    values = _plain_values(path, raw)
+    if values is None:
+        values = _checked_values(path)
     if values.shape[0] < MIN_FRAMES:
         raise WalkerSetError(path, f"has {values.shape[0]} frames; at least {MIN_FRAMES} are "
                                    "needed to fit a gait", line=2)
@@ -445,6 +434,89 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
             _, (t, p) = _PARSED.popitem(last=False)
             _PARSED_SIZE[0] -= t.nbytes + p.nbytes
     return walker
+
+
+def _within_limits(values: np.ndarray) -> bool:
+    """Whether every value is finite and within :data:`MAX_ABS_TIME_S` (time_s, the first column)
+    or :data:`MAX_ABS_COORDINATE_MM` (the rest)."""
+    return bool(np.isfinite(values).all() and not (np.abs(values[:, 0]) > MAX_ABS_TIME_S).any()
+                and not (np.abs(values[:, 1:]) > MAX_ABS_COORDINATE_MM).any())
+
+
+def _checked_values(path: Path) -> np.ndarray:
+    """The values of any trajectory file, checked, with a message naming the line and the column
+    of the first problem (the header, a cell that is not a finite number or is too large)."""
+    try:
+        with _open_text(path) as handle:
+            first = handle.readline()
+    except UNREADABLE as err:
+        raise unreadable_file(path, err) from err
+    header = [h.strip() for h in next(csv.reader([first]), [])]
+    expected = list(TRAJECTORY_COLUMNS)
+    for i, name in enumerate(expected):
+        if name not in header:
+            raise WalkerSetError(path, "missing column; expected time_s then <joint>_x, _y, _z "
+                                       "for the 15 joints in order", line=1, column=name)
+        if header[i] != name:
+            raise WalkerSetError(path, f"column {i + 1} is {header[i]!r}, expected {name!r}",
+                                 line=1, column=header[i])
+    if len(header) > len(expected):
+        raise WalkerSetError(path, "unexpected extra column", line=1, column=header[len(expected)])
+    try:
+        table = pd.read_csv(path, dtype=float, engine="c", skipinitialspace=True)
+    except (EOFError, OSError, zlib.error) as err:
+        raise unreadable_file(path, err) from err
+    except (ValueError, pd.errors.ParserError):
+        raise _locate_bad_cell(path, header) from None
+    values = table.to_numpy()
+    if not _within_limits(values):
+        raise _locate_bad_cell(path, header)
+    return values
+
+
+_PLAIN_HEADER = (",".join(TRAJECTORY_COLUMNS) + "\n").encode("ascii")
+_PLAIN_CHARACTERS = b"0123456789.-,\n"
+
+
+def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
+    """The values of a trajectory file in the writer's layout, or None for any other file.
+
+    The layout: a name ending in ``.csv`` or ``.csv.gz``, exactly the header line of
+    :data:`TRAJECTORY_COLUMNS`, then lines made only of digits, ``.``, ``-``, commas and ``\\n``,
+    each of 46 cells, every value finite and within the limits of :func:`_within_limits`. Such a
+    file holds no quotes, spaces or other line ends, so its cells are the very strings that
+    :func:`_checked_values` reads, and pandas converts them with the same function: the values are
+    the same, bit for bit. (None of pandas' missing-value words is made of these characters; an
+    empty cell, a short or a long row fail here.) It is quicker only because pandas neither looks
+    for missing values nor names 46 columns. Any other or damaged file gives None, and
+    :func:`_checked_values` then reads it and names its problem.
+
+    ``raw`` is the file's bytes if they were read already.
+    """
+    if not path.name.endswith((".csv", ".csv.gz")):
+        return None
+    try:
+        if raw is None:
+            raw = path.read_bytes()
+        if path.suffix == ".gz":
+            with gzip.GzipFile(fileobj=io.BytesIO(raw)) as packed:  # as pandas and open_text
+                raw = packed.read()
+    except (OSError, EOFError, zlib.error):
+        return None
+    if not raw.startswith(_PLAIN_HEADER):
+        return None
+    body = raw[len(_PLAIN_HEADER):]
+    if body.translate(None, _PLAIN_CHARACTERS):
+        return None
+    try:
+        table = pd.read_csv(io.BytesIO(body), header=None, dtype=np.float64, na_filter=False,
+                            engine="c")
+    except ValueError:  # a cell that is not a number, a short or a long row; or no rows
+        return None
+    values = table.to_numpy()
+    if values.shape[1] != len(TRAJECTORY_COLUMNS) or not _within_limits(values):
+        return None
+    return values
 
 
 def _warn_if_implausible(walker: Walker, path: Path) -> None:
