@@ -439,8 +439,12 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
 def _within_limits(values: np.ndarray) -> bool:
     """Whether every value is finite and within :data:`MAX_ABS_TIME_S` (time_s, the first column)
     or :data:`MAX_ABS_COORDINATE_MM` (the rest)."""
-    return bool(np.isfinite(values).all() and not (np.abs(values[:, 0]) > MAX_ABS_TIME_S).any()
-                and not (np.abs(values[:, 1:]) > MAX_ABS_COORDINATE_MM).any())
+    if values.size == 0:
+        return True
+    time_s, coordinates = values[:, 0], values[:, 1:]  # min and max are NaN if a value is NaN
+    return bool(-MAX_ABS_TIME_S <= time_s.min() and time_s.max() <= MAX_ABS_TIME_S
+                and -MAX_ABS_COORDINATE_MM <= coordinates.min()
+                and coordinates.max() <= MAX_ABS_COORDINATE_MM)
 
 
 def _checked_values(path: Path) -> np.ndarray:
@@ -476,6 +480,7 @@ def _checked_values(path: Path) -> np.ndarray:
 
 _PLAIN_HEADER = (",".join(TRAJECTORY_COLUMNS) + "\n").encode("ascii")
 _PLAIN_CHARACTERS = b"0123456789.-,\n"
+_PLAIN_HEADER_LETTERS = _PLAIN_HEADER.translate(None, _PLAIN_CHARACTERS)
 
 
 def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
@@ -488,8 +493,9 @@ def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
     :func:`_checked_values` reads, and pandas converts them with the same function: the values are
     the same, bit for bit. (None of pandas' missing-value words is made of these characters; an
     empty cell, a short or a long row fail here.) It is quicker only because pandas neither looks
-    for missing values nor names 46 columns. Any other or damaged file gives None, and
-    :func:`_checked_values` then reads it and names its problem.
+    for missing values nor names 46 columns, and parses the file in one piece rather than in
+    chunks (``low_memory=False``, which changes no number of a column typed float). Any other or
+    damaged file gives None, and :func:`_checked_values` then reads it and names its problem.
 
     ``raw`` is the file's bytes if they were read already.
     """
@@ -503,14 +509,14 @@ def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
                 raw = packed.read()
     except (OSError, EOFError, zlib.error):
         return None
-    if not raw.startswith(_PLAIN_HEADER):
-        return None
-    body = raw[len(_PLAIN_HEADER):]
-    if body.translate(None, _PLAIN_CHARACTERS):
+    # the header, then only the characters of plain numbers (what is left of the whole file once
+    # they are deleted is what is left of the header alone)
+    if (not raw.startswith(_PLAIN_HEADER)
+            or raw.translate(None, _PLAIN_CHARACTERS) != _PLAIN_HEADER_LETTERS):
         return None
     try:
-        table = pd.read_csv(io.BytesIO(body), header=None, dtype=np.float64, na_filter=False,
-                            engine="c")
+        table = pd.read_csv(io.BytesIO(raw), header=None, skiprows=1, dtype=np.float64,
+                            na_filter=False, engine="c", low_memory=False)
     except ValueError:  # a cell that is not a number, a short or a long row; or no rows
         return None
     values = table.to_numpy()
