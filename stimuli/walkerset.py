@@ -504,10 +504,12 @@ def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
     try:
         if raw is None:
             raw = path.read_bytes()
-        if path.suffix == ".gz":
-            with gzip.GzipFile(fileobj=io.BytesIO(raw)) as packed:  # as pandas and open_text
-                raw = packed.read()
-    except (OSError, EOFError, zlib.error):
+        if path.suffix == ".gz":  # one whole gzip member, its checksum right, nothing after it
+            packed = zlib.decompressobj(wbits=31)
+            raw = packed.decompress(raw)
+            if not packed.eof or packed.unused_data:
+                return None
+    except (OSError, zlib.error):
         return None
     # the header, then only the characters of plain numbers (what is left of the whole file once
     # they are deleted is what is left of the header alone)

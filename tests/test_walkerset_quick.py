@@ -100,3 +100,13 @@ def test_spaces_after_commas_still_read_the_same_numbers(tmp_path, small_set):
     a, b = read_trajectory(folder / "w001.csv", cache=False), read_trajectory(spaced, cache=False)
     np.testing.assert_array_equal(a.positions, b.positions)
     np.testing.assert_array_equal(a.time_s, b.time_s)
+
+
+def test_a_gzip_file_of_two_members_is_read_by_the_checked_reader_the_same(tmp_path, small_set):
+    folder = write_walker_set(small_set, tmp_path / "set")
+    data = (folder / "w001.csv").read_bytes()
+    split = tmp_path / "two.csv.gz"
+    split.write_bytes(gzip.compress(data[:5000], mtime=0) + gzip.compress(data[5000:], mtime=0))
+    assert _plain_values(split, None) is None
+    a, b = read_trajectory(folder / "w001.csv", cache=False), read_trajectory(split, cache=False)
+    np.testing.assert_array_equal(a.positions, b.positions)
