@@ -363,7 +363,10 @@ _PARSED: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 _PARSED_SIZE = [0]
 PARSED_CACHE_BYTES = 256 * 2**20
 """Trajectories already read and checked are kept (by the hash of the file's bytes) up to this
-many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap."""
+many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap.
+The least recently used go first; :func:`read_walker_set` keeps no more than the first walker of
+a set that would not fit (reading it again would find none of the others: each would have pushed
+out an earlier one), which saves hashing and copying them."""
 
 
 def _content_key(raw: bytes) -> bytes:
@@ -429,11 +432,15 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
     _warn_if_implausible(walker, path)
     if key is not None:
         _PARSED[key] = (walker.time_s.copy(), walker.positions.copy())
-        _PARSED_SIZE[0] += walker.time_s.nbytes + walker.positions.nbytes
+        _PARSED_SIZE[0] += _array_bytes(walker)
         while _PARSED_SIZE[0] > PARSED_CACHE_BYTES:
             _, (t, p) = _PARSED.popitem(last=False)
             _PARSED_SIZE[0] -= t.nbytes + p.nbytes
     return walker
+
+
+def _array_bytes(walker: Walker) -> int:
+    return walker.time_s.nbytes + walker.positions.nbytes
 
 
 def _within_limits(values: np.ndarray) -> bool:
@@ -578,7 +585,12 @@ def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
         files[wid] = traj_path
     if lazy:
         return WalkerSet.from_files(attributes, files, path=folder)
-    walkers = [read_trajectory(traj_path, wid) for wid, traj_path in files.items()]
+    walkers: list[Walker] = []
+    cache = True
+    for wid, traj_path in files.items():
+        walkers.append(read_trajectory(traj_path, wid, cache=cache))
+        if len(walkers) == 1:  # a set too large for the cache would find none of it there again
+            cache = len(files) * _array_bytes(walkers[0]) <= PARSED_CACHE_BYTES
     logger.info("Read %d walkers from %s", len(walkers), folder)
     return WalkerSet(attributes, walkers, path=folder)
 

@@ -60,3 +60,22 @@ def test_a_trajectory_read_again_is_the_same_and_its_own(tmp_path, small_set):
     (folder / "w001.csv").write_text("\n".join(lines) + "\n")
     changed = read_trajectory(folder / "w001.csv")
     assert changed.positions[0, 0, 0] != first.positions[0, 0, 0]
+
+
+def test_a_set_too_large_for_the_cache_keeps_only_its_first_walker_there(tmp_path, small_set,
+                                                                         monkeypatch):
+    import stimuli.walkerset as walkerset
+
+    folder = write_walker_set(small_set, tmp_path / "set")
+    monkeypatch.setattr(walkerset, "_PARSED", type(walkerset._PARSED)())
+    monkeypatch.setattr(walkerset, "_PARSED_SIZE", [0])
+    one = walkerset._array_bytes(small_set["w001"])
+    monkeypatch.setattr(walkerset, "PARSED_CACHE_BYTES", 8 * one - 1)  # 8 walkers do not fit
+    first = read_walker_set(folder)
+    assert len(walkerset._PARSED) == 1
+    monkeypatch.setattr(walkerset, "PARSED_CACHE_BYTES", 8 * one)
+    walkerset._PARSED.clear()
+    again = read_walker_set(folder)
+    assert len(walkerset._PARSED) == 8
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a.positions, b.positions)
