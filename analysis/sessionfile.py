@@ -37,7 +37,6 @@ from __future__ import annotations
 import csv
 import io
 import logging
-import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime
@@ -194,19 +193,6 @@ class _Problems:
             self.fail(f, problem(i), line=i - int(self.start[f]) + 2, column=column)
 
 
-_EDGE_SPACE = re.compile(r"(?:^|\x1f)\s|\s(?:\x1f|$)")
-"""Whitespace at the start or end of a cell, in a column's cells joined by U+001F (``\\s`` is
-what ``str.strip`` removes; a U+001F inside a cell, itself whitespace, can only add false alarms)."""
-
-
-def _stripped(cells: Sequence[str]) -> np.ndarray:
-    """The cells with surrounding whitespace removed (``str.strip``), as an object array; one scan
-    of the whole column finds whether any cell has some, which few columns do."""
-    if _EDGE_SPACE.search("\x1f".join(cells)):
-        return np.array([cell.strip() for cell in cells], dtype=object)
-    return np.array(cells, dtype=object)
-
-
 def _checked(files: Sequence[_Rows], known: set[str], n_buttons: int
              ) -> list[pd.DataFrame | RatingsError]:
     """The typed trial table of each file, or its first problem; every check runs once over the
@@ -214,7 +200,8 @@ def _checked(files: Sequence[_Rows], known: set[str], n_buttons: int
     problems = _Problems(files)
     start, of_row = problems.start, problems.of_row
     columns = list(zip(*(row for f in files for row in f.rows)))
-    text = {c: _stripped(columns[k]) for k, c in enumerate(REQUIRED_COLUMNS)}
+    text = {c: np.array([cell.strip() for cell in columns[k]], dtype=object)
+            for k, c in enumerate(REQUIRED_COLUMNS)}
     series: dict[str, pd.Series] = {}
 
     def cells(column: str) -> pd.Series:

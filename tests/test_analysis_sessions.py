@@ -515,13 +515,3 @@ def test_design_warnings_order_and_wording_from_an_unsorted_table():
         "nervous:relaxed: observer B has no complete session from 30° (its session 4 is "
         "incomplete, 3 of 4 trials)"]
     assert design_warnings(sessions[sessions["complete"]].iloc[:0]) == []
-
-
-@pytest.mark.parametrize("cells", [("a", "b"), (" a", "b"), ("a", "b "), ("a b", "c"),
-                                   ("a\u00a0", "b"), ("\x1f",), ("a\x1fb", " c"), ("\x1c", "x"),
-                                   ("",), ("a\n",), ("\tb", "c"), ("\u3000x",)])
-def test_cells_are_stripped_as_str_strip_strips_them(cells):
-    from analysis.sessionfile import _stripped
-
-    got = _stripped(list(cells))
-    assert got.dtype == object and list(got) == [cell.strip() for cell in cells]
