@@ -219,9 +219,11 @@ def _checked(files: Sequence[_Rows], known: set[str], n_buttons: int
 
     def numbers(column: str, *, integer: bool = False, low: float | None = None,
                 high: float | None = None, empty_ok: bool = True) -> np.ndarray:
-        raw = cells(column)
+        # Each distinct cell is parsed once (a column holds few: sessions, trials, ratings).
+        codes, distinct = pd.factorize(text[column])
+        raw = pd.Series(distinct, dtype=str)
         values = pd.to_numeric(raw.where(raw != EMPTY), errors="coerce").astype(float).to_numpy()
-        empty = (raw == EMPTY).to_numpy()
+        values, empty = values[codes], (raw == EMPTY).to_numpy()[codes]
         kind = "a whole number" if integer else "a number"
         shown = text[column]
         problems.rows(empty & (not empty_ok), column, lambda i: f"empty cell; expected {kind}")
