@@ -515,3 +515,29 @@ def test_design_warnings_order_and_wording_from_an_unsorted_table():
         "nervous:relaxed: observer B has no complete session from 30° (its session 4 is "
         "incomplete, 3 of 4 trials)"]
     assert design_warnings(sessions[sessions["complete"]].iloc[:0]) == []
+
+
+def test_files_read_together_keep_their_own_first_bad_cell_and_numbers(tmp_path):
+    """Numeric cells are parsed once per distinct text: the same text on many rows of several
+    files still gives each row its number, and each file its own first bad line."""
+    from analysis.sessionfile import iter_sessions
+
+    def with_cells(path, cells):  # {line: {column: text}}
+        rows = list(csv.reader(path.open(newline="")))
+        for line, change in cells.items():
+            for column, text in change.items():
+                rows[line - 1][rows[0].index(column)] = text
+        with path.open("w", newline="") as handle:
+            csv.writer(handle, lineterminator="\n").writerows(rows)
+        return path
+
+    good = _session(tmp_path / "a", observer="A", ratings=(2, 2, 5, 2))
+    bad = with_cells(_session(tmp_path / "b", observer="B"),
+                     {3: {"rating": "2.5"}, 5: {"rating": "2.5"}, 4: {"rt_s": "x"}})
+    other = with_cells(_session(tmp_path / "c", observer="C"), {5: {"rating": "2.5"}})
+    frames = iter_sessions([good], IDS)
+    assert next(frames)["rating"].tolist() == [2.0, 2.0, 5.0, 2.0]
+    for path, line, column, text in ((bad, 3, "rating", "'2.5' is not a whole number"),
+                                     (other, 5, "rating", "'2.5' is not a whole number")):
+        with pytest.raises(RatingsError, match=f"line {line}, column '{column}': {text}"):
+            list(iter_sessions([good, path], IDS))
