@@ -129,41 +129,47 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
                      np.array([t.shape[0] for t in times]), np.zeros(size), np.zeros(size),
                      np.zeros(size))
     out.mask[:] = np.arange(n)[None, :] < out.n_frames[:, None]
-    blocks = []
-    for i, (t, v) in enumerate(zip(times, values)):
+    even = []
+    for i, t in enumerate(times):  # the sampling first: the spectrum's length depends on it
         k = t.shape[0]
         out.mean_time[i] = t.mean()
         np.subtract(t, out.mean_time[i], out=out.centred_time[i, :k])
-        out.values[i, k:] = 0.0
-        y = out.values[i, :k]
-        y[:] = v  # (a C-ordered copy first: the sums below then do not depend on v's layout)
-        out.means[i] = np.ones(k) @ y / k
-        y -= out.means[i]
-        out.total[i] = np.einsum("km,km->", y, y)
         out.duration[i] = t[-1] - t[0]
         steps = np.diff(t)
         out.step[i] = out.duration[i] / (k - 1)
-        even = bool(np.abs(steps - out.step[i]).max() <= 1e-3 * out.step[i])
-        if not even:
+        even.append(bool(np.abs(steps - out.step[i]).max() <= 1e-3 * out.step[i]))
+        if not even[-1]:
             out.step[i] = float(np.median(steps))
+    if spectrum_top_hz is not None:
+        # the averaging block q and the number of blocks of each recording, on its median step
+        grid = [k if ok else int(d / dt + 0.5) + 1
+                for k, ok, d, dt in zip(out.n_frames, even, out.duration, out.step)]
+        q = [max(1, int(1.0 / (dt * SPECTRUM_OVERSAMPLING * spectrum_top_hz))) for dt in out.step]
+        out.q = np.array([1 if g // b < 8 else b for g, b in zip(grid, q)])
+        blocks = [g // b for g, b in zip(grid, out.q)]
+        out.spectrum_input = np.zeros((size, m, 1 << int(math.ceil(math.log2(
+            SPECTRUM_PADDING * max(blocks))))))
+        windows = {length: np.hanning(length) for length in set(blocks)}
+    for i, v in enumerate(values):
+        k = int(out.n_frames[i])
+        out.values[i, k:] = 0.0
+        y = out.values[i, :k]
+        if not v.flags["C_CONTIGUOUS"]:
+            # a C-ordered copy first, so that the sums below do not depend on v's layout (a
+            # C-ordered v is summed where it is, which gives the bits of its copy)
+            y[:] = v
+            v = y
+        out.means[i] = np.ones(k) @ v / k
+        np.subtract(v, out.means[i], out=y)
+        out.total[i] = np.einsum("km,km->", y, y)
         if spectrum_top_hz is not None:
-            if not even:  # linear interpolation onto the median step
+            t = times[i]
+            if not even[i]:  # linear interpolation onto the median step
                 grid = t[0] + out.step[i] * np.arange(int(out.duration[i] / out.step[i] + 0.5) + 1)
                 y = np.column_stack([np.interp(grid, t, col) for col in y.T])
-            q = max(1, int(1.0 / (out.step[i] * SPECTRUM_OVERSAMPLING * spectrum_top_hz)))
-            if y.shape[0] // q < 8:
-                q = 1
-            length = y.shape[0] // q
-            averaged = y[: length * q].reshape(length, q, m).sum(axis=1) if q > 1 else y
-            blocks.append((q, averaged.T * (np.hanning(length) / q)))
-    if spectrum_top_hz is not None:
-        out.q = np.array([q for q, _ in blocks])
-        longest = max(b.shape[1] for _, b in blocks)
-        out.spectrum_input = np.empty((size, m, 1 << int(math.ceil(math.log2(
-            SPECTRUM_PADDING * longest)))))
-        for i, (_, b) in enumerate(blocks):
-            out.spectrum_input[i, :, : b.shape[1]] = b
-            out.spectrum_input[i, :, b.shape[1]:] = 0.0
+            q, length = int(out.q[i]), blocks[i]
+            averaged = np.einsum("lqm->lm", y[: length * q].reshape(length, q, m)) if q > 1 else y
+            np.multiply(averaged.T, windows[length] / q, out=out.spectrum_input[i, :, :length])
     return out
 
 
@@ -229,33 +235,36 @@ _SECOND_SCALE = np.array([-1.0, -1.0, -4.0, -4.0])
 """X″'s columns 1–4 are t²·[s1, c1, s2, c2] times these."""
 
 
-def _sums(time: np.ndarray, mask: np.ndarray, values: np.ndarray, omega: np.ndarray) -> _Sums:
-    """The sums of N recordings at C frequencies each: time, mask (N, n), values (N, n, m),
-    omega (N, C); the result has N·C rows, recording by recording.
+def _sums(rec: Recordings, rows: np.ndarray, omega: np.ndarray) -> _Sums:
+    """The sums of the recordings ``rows`` (P,) at the frequencies ``omega`` (P,), rad/s.
 
     The 13 rows multiplied into the sums are [1, s1, c1, s2, c2], t·[s1, c1, s2, c2] and
     t²·[s1, c1, s2, c2] (s1 = sin ωt, …); the signs and factors of 2 and 4 that make X′ and X″ of
-    them are applied to the small products instead, which is exact (powers of two).
+    them are applied to the small products instead, which is exact (powers of two). Every sum runs
+    over the batch's whole padded length (padding has weight 0), whichever recordings are
+    evaluated, so a recording's sums have the same bits in every step.
     """
-    size, n_candidates = omega.shape
-    t = np.repeat(time, n_candidates, axis=0)
-    rows = np.empty((t.shape[0], 13, t.shape[1]))
-    rows[:, 0] = np.repeat(mask, n_candidates, axis=0)
-    s1, c1, s2, c2 = (rows[:, k] for k in range(1, 5))
-    phase = omega.reshape(-1, 1) * t
+    size, n, m = rows.size, rec.values.shape[1], rec.values.shape[2]
+    everything = size == rec.values.shape[0]
+    t = rec.centred_time if everything else rec.centred_time[rows]
+    basis = np.empty((size, 13, n))
+    basis[:, 0] = rec.mask if everything else rec.mask[rows]
+    s1, c1, s2, c2 = (basis[:, k] for k in range(1, 5))
+    phase = omega[:, None] * t
     np.sin(phase, out=s1)
     np.cos(phase, out=c1)
-    s1 *= rows[:, 0]
-    c1 *= rows[:, 0]
+    s1 *= basis[:, 0]
+    c1 *= basis[:, 0]
     np.multiply(2 * s1, c1, out=s2)
     np.subtract(c1 * c1, s1 * s1, out=c2)
-    np.multiply(rows[:, 1:5], t[:, None, :], out=rows[:, 5:9])
-    np.multiply(rows[:, 1:5], (t * t)[:, None, :], out=rows[:, 9:13])
+    np.multiply(basis[:, 1:5], t[:, None, :], out=basis[:, 5:9])
+    np.multiply(basis[:, 1:5], (t * t)[:, None, :], out=basis[:, 9:13])
     order, scale, second = _DERIVATIVE_ORDER, _DERIVATIVE_SCALE, _SECOND_SCALE
-    with_x = rows[:, :5] @ rows.transpose(0, 2, 1)  # (P, 5, 13)
-    first = rows[:, 5:9] @ rows[:, 5:9].transpose(0, 2, 1)  # (P, 4, 4), unscaled
-    projected = (rows.reshape(size, n_candidates * 13, -1) @ values).reshape(
-        size * n_candidates, 13, -1)
+    with_x = basis[:, :5] @ basis.transpose(0, 2, 1)  # (P, 5, 13)
+    first = basis[:, 5:9] @ basis[:, 5:9].transpose(0, 2, 1)  # (P, 4, 4), unscaled
+    projected = np.empty((size, 13, m))
+    for p, i in enumerate(rows):  # (not rec.values[rows]: a copy of the batch)
+        np.matmul(basis[p], rec.values[i], out=projected[p])
     a = with_x[:, :, :5]
     a1 = np.zeros_like(a)
     a1[:, :, 1:] = with_x[:, :, 5:9][:, :, order] * scale
@@ -323,8 +332,7 @@ class _Newton:
 def _newton_step(rec: Recordings, state: _Newton, rows: np.ndarray, c: int, low: np.ndarray,
                  high: np.ndarray, tolerance: np.ndarray) -> None:
     """One Newton step of candidate c of the recordings ``rows``."""
-    values = rec.values if rows.size == rec.values.shape[0] else rec.values[rows]
-    sums = _sums(rec.centred_time[rows], rec.mask[rows], values, 2 * math.pi * state.f[rows, c:c + 1])
+    sums = _sums(rec, rows, 2 * math.pi * state.f[rows, c])
     rss, slope, curvature = _rss_derivatives(sums, rec.total[rows])
     for name in SUMS:
         getattr(state.sums, name)[rows, c] = getattr(sums, name)
@@ -387,7 +395,7 @@ def _rotate(coefficients: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 def _solve(rec: Recordings, frequency: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """β for centred time (N, 5, m) and RSS (N,) at the given frequencies (Hz)."""
-    sums = _sums(rec.centred_time, rec.mask, rec.values, 2 * math.pi * frequency[:, None])
+    sums = _sums(rec, np.arange(frequency.size), 2 * math.pi * frequency)
     beta = np.linalg.solve(sums.a, sums.b)
     return beta, rec.total - _trace(sums.b, beta)
 
