@@ -147,8 +147,8 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
         q = [max(1, int(1.0 / (dt * SPECTRUM_OVERSAMPLING * spectrum_top_hz))) for dt in out.step]
         out.q = np.array([1 if g // b < 8 else b for g, b in zip(grid, q)])
         blocks = [g // b for g, b in zip(grid, out.q)]
-        out.spectrum_input = np.zeros((size, m, 1 << int(math.ceil(math.log2(
-            SPECTRUM_PADDING * max(blocks))))))
+        out.spectrum_input = np.empty((size, m, 1 << int(math.ceil(math.log2(
+            SPECTRUM_PADDING * max(blocks))))))  # (the padding zeroed row by row, as the values)
         windows = {length: np.hanning(length) for length in set(blocks)}
     for i, v in enumerate(values):
         k = int(out.n_frames[i])
@@ -170,6 +170,7 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
             q, length = int(out.q[i]), blocks[i]
             averaged = np.einsum("lqm->lm", y[: length * q].reshape(length, q, m)) if q > 1 else y
             np.multiply(averaged.T, windows[length] / q, out=out.spectrum_input[i, :, :length])
+            out.spectrum_input[i, :, length:] = 0.0
     return out
 
 
@@ -193,17 +194,19 @@ def spectral_peaks(rec: Recordings, band_hz: tuple[float, float]
     best = np.argmax(power, axis=1)
     peaks = freqs[rows, best]
     peaks[~np.isfinite(power[rows, best])] = 0.5 * (low + high)
-    left, mid, right = (power[rows, np.clip(best + d, 0, power.shape[1] - 1)] for d in (-1, 0, 1))
+    # (np.minimum and np.maximum rather than np.clip, which costs 40 µs on a small integer array)
+    left, mid, right = (power[rows, np.minimum(np.maximum(best + d, 0), power.shape[1] - 1)]
+                        for d in (-1, 0, 1))
     ok = (best > 0) & (best < power.shape[1] - 1) & (left > 0) & (right > 0) & np.isfinite(
         left + right)
     with np.errstate(invalid="ignore", divide="ignore"):
         la, lb, lc = (np.log(np.where(ok, v, 1.0)) for v in (left, mid, right))
         curve = la - 2 * lb + lc
         offset = np.where(ok & (curve < 0), 0.5 * (la - lc) / np.where(curve < 0, curve, -1.0), 0)
-    peaks = peaks + np.clip(offset, -0.5, 0.5) / (n_fft * dt)
+    peaks = peaks + np.minimum(np.maximum(offset, -0.5), 0.5) / (n_fft * dt)
 
     def at(f: np.ndarray) -> np.ndarray:
-        k = np.clip(np.rint(f * n_fft * dt).astype(int), 0, full.shape[1] - 1)
+        k = np.minimum(np.maximum(np.rint(f * n_fft * dt).astype(int), 0), full.shape[1] - 1)
         return full[rows, k]
 
     return peaks, ~(at(2 * peaks) > HALF_SCREEN * at(peaks / 2))
@@ -342,7 +345,8 @@ def _newton_step(rec: Recordings, state: _Newton, rows: np.ndarray, c: int, low:
     safe = np.where(convex, curvature, 1.0)
     state.floor[rows, c] = np.where(convex, rss - slope ** 2 / (2 * safe), -np.inf)
     old = state.f[rows, c]
-    moved = np.clip(old - np.where(convex, slope / safe, 0.0) / (2 * math.pi), low, high)
+    moved = np.minimum(np.maximum(old - np.where(convex, slope / safe, 0.0) / (2 * math.pi), low),
+                       high)
     done = convex & ((moved - old) ** 2 <= tolerance * old)
     failed = ~convex | (~done & ((moved == low) | (moved == high)))  # not convex, or pinned
     state.failed[rows, c] |= failed
