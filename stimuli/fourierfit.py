@@ -142,11 +142,12 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
             out.step[i] = float(np.median(steps))
     if spectrum_top_hz is not None:
         # the averaging block q and the number of blocks of each recording, on its median step
-        grid = [k if ok else int(d / dt + 0.5) + 1
-                for k, ok, d, dt in zip(out.n_frames, even, out.duration, out.step)]
-        q = [max(1, int(1.0 / (dt * SPECTRUM_OVERSAMPLING * spectrum_top_hz))) for dt in out.step]
-        out.q = np.array([1 if g // b < 8 else b for g, b in zip(grid, q)])
-        blocks = [g // b for g, b in zip(grid, out.q)]
+        samples = [k if ok else int(d / dt + 0.5) + 1
+                   for k, ok, d, dt in zip(out.n_frames, even, out.duration, out.step)]
+        block = [max(1, int(1.0 / (dt * SPECTRUM_OVERSAMPLING * spectrum_top_hz)))
+                 for dt in out.step]
+        out.q = np.array([1 if g // b < 8 else b for g, b in zip(samples, block)])
+        blocks = [g // b for g, b in zip(samples, out.q)]
         out.spectrum_input = np.empty((size, m, 1 << int(math.ceil(math.log2(
             SPECTRUM_PADDING * max(blocks))))))  # (the padding zeroed row by row, as the values)
         windows = {length: np.hanning(length) for length in set(blocks)}
