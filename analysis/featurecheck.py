@@ -31,6 +31,7 @@ well that holds is measured on the training walkers themselves, each left out of
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -64,6 +65,57 @@ def feature_table(vectors: np.ndarray, reference_height: float,
 
 LAMBDA_BOUND = 3.0
 """Box-Cox λ are kept within [−3, 3]."""
+
+
+def _boxcox_slope(lam: float, logs: np.ndarray) -> float:
+    """The derivative in λ of Box-Cox's profile log-likelihood of the values exp(``logs``),
+    n/2 · log σ²(λ) subtracted from (λ − 1) Σ log x, σ² the variance of the transformed values.
+
+    With u = λ log x, y = expm1(u)/λ and ∂y/∂λ = (log x)² g(u), g(u) = (u eᵘ − expm1(u))/u², summed
+    as its series 1/2 + u/3 + u²/8 + … where |u| < 0.1 (the closed form cancels there).
+    """
+    u = lam * logs
+    small = np.abs(u) < 0.1
+    safe = np.where(small, 1.0, u)
+    series = np.zeros_like(u)
+    for j in range(13, 1, -1):  # (j − 1)/j! u^(j−2), by Horner's rule
+        series = series * u + (j - 1) / math.factorial(j)
+    g = np.where(small, series, (safe * np.exp(safe) - np.expm1(safe)) / (safe * safe))
+    y = logs * np.where(small, 1.0 + u * _expm1_series(u), np.expm1(safe) / safe)
+    dy = logs * logs * g
+    y = y - y.mean()
+    return float(logs.sum() - logs.size * np.dot(y, dy - dy.mean()) / np.dot(y, y))
+
+
+def _expm1_series(u: np.ndarray) -> np.ndarray:
+    """(expm1(u)/u − 1)/u = 1/2 + u/6 + u²/24 + …, for |u| < 0.1."""
+    out = np.zeros_like(u)
+    for j in range(14, 1, -1):
+        out = out * u + 1.0 / math.factorial(j)
+    return out
+
+
+def _boxcox_lambda(column: np.ndarray) -> float:
+    """Box-Cox's maximum-likelihood λ of positive values, kept within ±:data:`LAMBDA_BOUND`.
+
+    Brent's minimisation of the negative log-likelihood (:func:`scipy.stats.boxcox_normmax`,
+    started from the bracket (−2, 2)) picks the maximum, but only to about √eps, where its last
+    iterations depend on the last bits of the values; λ is then the root of the likelihood's
+    derivative (:func:`_boxcox_slope`) next to it, to 1e-14, which moves by less than 1e-11 when
+    the values move by 1e-15 (relative). λ outside the bound is clipped to it.
+    """
+    guess = float(stats.boxcox_normmax(column, method="mle", optimizer=_tight_brent))
+    if abs(guess) > LAMBDA_BOUND + 1e-3:
+        return float(np.clip(guess, -LAMBDA_BOUND, LAMBDA_BOUND))
+    logs = np.log(column)
+    for width in (1e-4, 1e-3, 1e-2):
+        low, high = guess - width, guess + width
+        if _boxcox_slope(low, logs) > 0 > _boxcox_slope(high, logs):
+            root = optimize.brentq(_boxcox_slope, low, high, args=(logs,), xtol=1e-14,
+                                   rtol=4 * np.finfo(float).eps)
+            return float(np.clip(root, -LAMBDA_BOUND, LAMBDA_BOUND))
+    logger.debug("No root of the Box-Cox likelihood's slope within 0.01 of λ = %g; kept it.", guess)
+    return float(np.clip(guess, -LAMBDA_BOUND, LAMBDA_BOUND))
 
 
 def _tight_brent(fun):
@@ -142,9 +194,7 @@ def feature_reference(vectors: np.ndarray, *, flag_p: float, height: bool = True
     names = tuple(name for name, k in zip(CHECKED, keep) if k)
     values = values[:, keep]
     scales = np.median(values, axis=0)
-    # Brent's search to 1e-12 (its default stops at 1.5e-8, where λ differs between machines).
-    lambdas = np.clip([stats.boxcox_normmax(column, method="mle", optimizer=_tight_brent)
-                       for column in (values / scales).T], -LAMBDA_BOUND, LAMBDA_BOUND)
+    lambdas = np.array([_boxcox_lambda(column) for column in (values / scales).T])
     transformed = _transform(values, scales, lambdas)
     n = len(values)
     rate = np.count_nonzero(_loo_family_p(transformed, flag_p) < flag_p) / n

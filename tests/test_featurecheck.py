@@ -8,8 +8,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
-from analysis.featurecheck import _loo_family_p, _p_values, check_features, feature_reference
+from analysis.featurecheck import (
+    _boxcox_lambda,
+    _boxcox_slope,
+    _loo_family_p,
+    _p_values,
+    check_features,
+    feature_reference,
+)
 from stimuli.importers import import_walker_set
 from stimuli.linear import fit_walkers
 from stimuli.size import scale_positions
@@ -92,3 +100,30 @@ def test_the_left_out_p_values_equal_refitting_without_each_walker(rng):
     np.testing.assert_allclose(_loo_family_p(transformed, 0.01), expected, rtol=1e-10)
     at_threshold = _loo_family_p(transformed, float(expected[7]))
     assert at_threshold[7] == expected[7]
+
+
+def test_the_box_cox_slope_is_the_likelihoods_derivative(rng):
+    """The analytic slope against central differences of scipy's log-likelihood, on both sides
+    of λ = 0 and at it (the series branch)."""
+    x = rng.lognormal(0.0, 0.5, 200)
+    for lam in (-1.5, -0.05, -1e-3, 0.0, 0.01, 0.2, 1.5):
+        h = 1e-5
+        numeric = (stats.boxcox_llf(lam + h, x) - stats.boxcox_llf(lam - h, x)) / (2 * h)
+        assert _boxcox_slope(lam, np.log(x)) == pytest.approx(numeric, rel=1e-6, abs=1e-4)
+
+
+def test_box_cox_lambda_is_the_maximum_and_robust_to_last_bit_noise(rng):
+    """λ is scipy's maximum-likelihood λ (to Brent's 1e-7) at a root of the slope, planted near
+    0.5 (squared normal values are made normal by λ = 0.5); values moved by 1e-15 (relative)
+    move it by under 1e-11; beyond the bound it is clipped."""
+    x = rng.normal(10.0, 2.0, 300) ** 2
+    lam = _boxcox_lambda(x)
+    assert abs(lam - 0.5) < 0.3
+    assert lam == pytest.approx(stats.boxcox_normmax(x, method="mle"), abs=1e-7)
+    assert abs(_boxcox_slope(lam, np.log(x))) < 1e-9 * len(x)
+    for _ in range(10):
+        noisy = x * (1 + 1e-15 * rng.normal(size=x.size))
+        assert abs(_boxcox_lambda(noisy) - lam) < 1e-11
+    skewed = np.exp(-rng.exponential(1.0, 100) * 0.01)  # λ far above 3
+    assert _boxcox_lambda(skewed) == 3.0
+    assert _boxcox_lambda(1.0 / skewed) == -3.0
