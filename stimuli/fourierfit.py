@@ -38,7 +38,16 @@ plane), so these sums use t minus the recording's mean time t̄, which keeps the
    within one grid step of it.
 3. **Newton.** The error left after a step s is e ≈ K s²/b, with b = 1/duration the bin and K
    below about 2 for walking (measured from 2 to 40 cycles); a candidate has converged when
-   4 s²/b ≤ 10⁻¹⁰ ω (:data:`NEWTON_TOLERANCE`), usually after two steps. A candidate whose
+   4 s²/b ≤ 10⁻¹⁰ ω (:data:`NEWTON_TOLERANCE`), usually after two steps. The first step of an
+   evenly sampled recording is taken on its sums over blocks of q consecutive frames (q ≤
+   :data:`COARSE_FRAMES`, the blocks at least :data:`COARSE_OVERSAMPLING` × the top of the band
+   apart; a partial last block left out), at a quarter of the cost: the sum of
+   [1, sin ωt, cos ωt, …] over a block is the value at the block's mean time times a gain that
+   only rescales each column, so the blocks' RSS has its minimum where the frames' has, but for
+   the noise aliased by the blocks (attenuated ~25×) and the frames left out; that first step
+   lands close enough to the minimum that usually one step on all frames then meets the
+   convergence test (1.4 steps on all frames per walker instead of 2.3, measured on 10-cycle
+   walkers with 1 mm noise). A candidate whose
    residual is not convex at an iterate, or whose step would leave the bin, is refined by a
    bounded Brent search instead (rare: a recording of little more than one cycle).
 4. **Coefficients.** At the converged ω the last iteration's sums are carried to the final step δ by
@@ -82,6 +91,11 @@ GRID_PER_BIN = 16
 HALF_SCREEN = 10.0
 """The half candidate is not refined when the power at twice the peak exceeds this many times the
 power at half of it (see step 2 of the module)."""
+COARSE_FRAMES = 4
+"""The first Newton step averages up to this many frames in each block (see step 3 of the
+module)."""
+COARSE_OVERSAMPLING = 10.0
+"""The blocks of the first Newton step are at least this many times the top of the band apart."""
 SPECTRUM_OVERSAMPLING = 4.0
 """The spectrum is computed at a rate of at least this many times the top of the band."""
 SPECTRUM_PADDING = 2
@@ -107,6 +121,11 @@ class Recordings:
     total: np.ndarray  # (N,) ‖Y‖²
     spectrum_input: np.ndarray | None = None  # (N, m, n_fft), zero-padded
     q: np.ndarray | None = None
+    even: np.ndarray | None = None  # (N,) sampled evenly (steps within 0.1% of the mean step)
+    # each evenly sampled recording in blocks of q ≤ COARSE_FRAMES frames (step 3)
+    block_time: np.ndarray | None = None  # (N, n // q) the blocks' mean centred times
+    block_mask: np.ndarray | None = None  # (N, n // q) 1 on whole blocks
+    block_values: np.ndarray | None = None  # (N, n // q, m) the blocks' sums
 
     def rows(self, index: np.ndarray) -> Recordings:
         """The batch of some of the recordings."""
@@ -140,7 +159,18 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
         even.append(bool(np.abs(steps - out.step[i]).max() <= 1e-3 * out.step[i]))
         if not even[-1]:
             out.step[i] = float(np.median(steps))
+    out.even = np.array(even)
     if spectrum_top_hz is not None:
+        frames = min(COARSE_FRAMES, int(1.0 / (float(out.step.max()) * COARSE_OVERSAMPLING
+                                               * spectrum_top_hz)))
+        if frames >= 2:
+            whole = n // frames
+            out.block_mask = ((np.arange(1, whole + 1) * frames)[None, :]
+                              <= out.n_frames[:, None]) & out.even[:, None]
+            out.block_time = np.einsum("pbq->pb", out.centred_time[:, : whole * frames].reshape(
+                size, whole, frames)) * (out.block_mask / frames)
+            out.block_mask = out.block_mask.astype(float)
+            out.block_values = np.empty((size, whole, m))
         # the averaging block q and the number of blocks of each recording, on its median step
         samples = [k if ok else int(d / dt + 0.5) + 1
                    for k, ok, d, dt in zip(out.n_frames, even, out.duration, out.step)]
@@ -163,6 +193,11 @@ def pack(times: list[np.ndarray], values: list[np.ndarray], *,
         out.means[i] = np.ones(k) @ v / k
         np.subtract(v, out.means[i], out=y)
         out.total[i] = np.einsum("km,km->", y, y)
+        if out.block_values is not None:
+            whole = k // frames if even[i] else 0
+            out.block_values[i, whole:] = 0.0
+            np.einsum("bqm->bm", y[: whole * frames].reshape(whole, frames, m),
+                      out=out.block_values[i, :whole])
         if spectrum_top_hz is not None:
             t = times[i]
             if not even[i]:  # linear interpolation onto the median step
@@ -355,6 +390,31 @@ def _newton_step(rec: Recordings, state: _Newton, rows: np.ndarray, c: int, low:
     state.active[rows, c] = ~failed & ~done
 
 
+def _coarse_step(blocks: Recordings, state: _Newton, rows: np.ndarray, c: int, low: np.ndarray,
+                 high: np.ndarray) -> None:
+    """The first Newton step of candidate c of the recordings ``rows``, on their blocks (step 3 of
+    the module): it only moves the frequency, and not at all where it would leave the bin or the
+    residual is not convex there (the step on all frames then starts where it would have)."""
+    _, slope, curvature = _rss_derivatives(_sums(blocks, rows, 2 * math.pi * state.f[rows, c]),
+                                           blocks.total[rows])
+    convex = curvature > 0
+    old = state.f[rows, c]
+    moved = old - np.where(convex, slope / np.where(convex, curvature, 1.0), 0.0) / (2 * math.pi)
+    state.f[rows, c] = np.where(convex & (moved > low) & (moved < high), moved, old)
+
+
+def _blocks(rec: Recordings, start: np.ndarray) -> tuple[Recordings | None, np.ndarray]:
+    """The batch in blocks of frames (made by :func:`pack`), and the candidates (N, 2) whose first
+    Newton step uses them: those of evenly sampled recordings that do not start from a grid
+    search (:data:`GRID_CYCLES` cycles or more)."""
+    if rec.block_values is None:
+        return None, np.zeros(start.shape, dtype=bool)
+    blocks = Recordings(rec.block_time, rec.mean_time, rec.block_mask, rec.block_values,
+                        rec.means, rec.n_frames, rec.duration, rec.step,
+                        rec.total)  # (not the blocks' total: only RSS's derivatives are used)
+    return blocks, rec.even[:, None] & (rec.duration[:, None] * start >= GRID_CYCLES)
+
+
 def _refine(rec: Recordings, start: np.ndarray, low: np.ndarray, high: np.ndarray,
             use: np.ndarray) -> _Newton:
     """Steps 2 and 3 of the module for candidates ``start`` (N, 2) within [low, high] Hz."""
@@ -365,11 +425,17 @@ def _refine(rec: Recordings, start: np.ndarray, low: np.ndarray, high: np.ndarra
                             for name in SUMS)),
                     use.copy(), np.zeros(start.shape, dtype=bool), np.full(start.shape, -np.inf))
     tolerance = NEWTON_TOLERANCE / (NEWTON_CONVERGENCE * rec.duration)  # s² ≤ this × f
-    for _ in range(NEWTON_STEPS):
+    few, coarse = _blocks(rec, start)
+    for step in range(NEWTON_STEPS):
         if not state.active.any():
             break
         for c in (0, 1):
             rows = np.flatnonzero(state.active[:, c])
+            if step == 0 and few is not None:
+                first = rows[coarse[rows, c]]
+                if first.size:
+                    _coarse_step(few, state, first, c, low[first, c], high[first, c])
+                rows = rows[~coarse[rows, c]]
             if rows.size:
                 _newton_step(rec, state, rows, c, low[rows, c], high[rows, c], tolerance[rows])
         # The half candidate wins only below 0.8 × the peak's RSS. Its RSS cannot fall much below

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from linear_reference import reference_coefficients, reference_frequency, residual_ss
 
+from stimuli import fourierfit
 from stimuli.importers import import_walk
 from stimuli.linear import estimate_frequency, fit_walker, fit_walkers
 from stimuli.testing import example_coefficients, make_recording, random_coefficients
@@ -199,3 +201,30 @@ def test_the_fit_does_not_depend_on_memory_layout_or_blas_threads(small_set):
     np.testing.assert_array_equal(np.array([lw.vector for lw in fit_walkers(fortran)]), want)
     with threadpool_limits(limits=2, user_api="blas"):
         np.testing.assert_array_equal(np.array([lw.vector for lw in fit_walkers(walkers)]), want)
+
+
+def test_the_first_newton_step_on_blocks_of_frames_changes_nothing_but_the_cost(monkeypatch):
+    """The first Newton step on sums over blocks of 4 frames (step 3 of stimuli.fourierfit) gives
+    the estimates of all frames' steps to rounding level, with fewer steps on all frames."""
+    rng = np.random.default_rng(21)
+    walkers = [make_recording(random_coefficients(rng), rng.uniform(0.8, 1.1), 10,
+                              start_phase=rng.uniform(0, 2 * np.pi), noise_mm=1.0, rng=rng)
+               for _ in range(40)]
+    rec = fourierfit.pack([w.time_s for w in walkers],
+                          [w.positions.reshape(w.n_frames, -1) for w in walkers],
+                          spectrum_top_hz=3.0)
+    assert rec.block_values is not None and rec.block_values.shape[1] == rec.values.shape[1] // 4
+    frames = []
+    sums = fourierfit._sums
+
+    def counted(r, rows, omega):
+        frames.append(rows.size * r.values.shape[1])
+        return sums(r, rows, omega)
+
+    monkeypatch.setattr(fourierfit, "_sums", counted)
+    blocks = fourierfit.fit_estimated(rec, (0.4, 3.0))
+    with_blocks, frames[:] = sum(frames), []
+    every = fourierfit.fit_estimated(replace(rec, block_values=None), (0.4, 3.0))
+    np.testing.assert_allclose(blocks[0], every[0], rtol=1e-10)
+    np.testing.assert_allclose(blocks[1], every[1], rtol=0, atol=1e-6)
+    assert with_blocks <= 0.75 * sum(frames)
