@@ -544,6 +544,32 @@ def _warn_if_implausible(walker: Walker, path: Path) -> None:
                        path, height, height, low, high)
 
 
+def _warn_unlisted(folder: Path, files: dict[str, Path]) -> None:
+    """Warn of trajectory files in ``folder`` that walkers.csv does not list (a row deleted by
+    hand): they are not part of the set. Other CSV files (their first line is not the trajectory
+    header) are not trajectories and pass in silence."""
+    listed = {p.name for p in files.values()}
+    header = ",".join(TRAJECTORY_COLUMNS)
+    unlisted = []
+    for candidate in sorted(folder.iterdir()):
+        name = candidate.name
+        if name in listed or not name.endswith((".csv", ".csv.gz")) or name.startswith("walkers."):
+            continue
+        try:
+            with _open_text(candidate) as handle:
+                first = handle.readline().strip()
+        except UNREADABLE:
+            continue
+        if first.replace(" ", "") == header:
+            unlisted.append(name)
+    if unlisted:
+        shown = ", ".join(unlisted[:5]) + (f" and {len(unlisted) - 5} more" if len(unlisted) > 5
+                                           else "")
+        logger.warning("%s: %d trajectory file(s) have no row in %s and are not part of the set: "
+                       "%s. Add their rows to walkers.csv, or move the files out of the folder.",
+                       folder, len(unlisted), "walkers.csv", shown)
+
+
 def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
     """Read a walker set folder, checking every file.
 
@@ -583,6 +609,7 @@ def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
                                              f"({wid}.csv or {wid}.csv.gz) in {folder}",
                                  line=offset + 2, column="walker_id")
         files[wid] = traj_path
+    _warn_unlisted(folder, files)
     if lazy:
         return WalkerSet.from_files(attributes, files, path=folder)
     walkers: list[Walker] = []

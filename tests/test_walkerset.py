@@ -44,6 +44,31 @@ def test_round_trip(tmp_path, small_set, compress):
     pd.testing.assert_frame_equal(back.attributes, small_set.attributes, check_dtype=False)
 
 
+@pytest.mark.parametrize("compress", [False, True])
+def test_a_trajectory_without_a_row_is_warned_about(tmp_path, small_set, caplog, compress):
+    """A row deleted from walkers.csv by hand: its walker's file is named, not silently dropped;
+    other CSV files of the folder (notes, traits) are not trajectories and pass in silence."""
+    folder = write_walker_set(small_set, tmp_path / "set", compress=compress)
+    (folder / "latent_traits.csv").write_text("walker_id,happy\nw001,0.5\n")
+    table = folder / "walkers.csv"
+    lines = table.read_text().splitlines(keepends=True)
+    dropped = small_set.ids[1]
+    table.write_text("".join(line for line in lines if not line.startswith(dropped + ",")))
+    with caplog.at_level("WARNING"):
+        back = read_walker_set(folder)
+    assert dropped not in back.ids and len(back) == len(small_set) - 1
+    suffix = ".csv.gz" if compress else ".csv"
+    assert (f"set: 1 trajectory file(s) have no row in walkers.csv and are not part of the set: "
+            f"{dropped}{suffix}. Add their rows to walkers.csv, or move the files out of the "
+            "folder.") in caplog.text
+    assert "latent_traits" not in caplog.text
+    caplog.clear()
+    table.write_text("".join(lines))
+    with caplog.at_level("WARNING"):
+        read_walker_set(folder, lazy=True)
+    assert caplog.text == ""
+
+
 def test_compressed_files_are_reproducible(tmp_path, small_set):
     a = write_walker_set(small_set, tmp_path / "a", compress=True)
     b = write_walker_set(small_set, tmp_path / "b", compress=True)
