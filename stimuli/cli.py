@@ -144,7 +144,7 @@ def _render_vector(args: argparse.Namespace) -> tuple[np.ndarray, str]:
     if args.direction != "filter":
         raise CommandError("--direction needs --axes AXES_JSON and --axis NAME.")
     if args.walkers:
-        walker_set = read_walker_set(args.walkers)
+        walker_set = read_walker_set(args.walkers, lazy=True)  # only the walker drawn is read
         walker_id = args.walker or walker_set.ids[0]
         try:
             walker = walker_set[walker_id]
@@ -233,7 +233,7 @@ def cmd_viewer(args: argparse.Namespace) -> int:
 
     out = check_output_file(args.out, inputs=(args.walkers, args.axes), overwrite=args.overwrite,
                             recognise=is_viewer_page, what="'eigenwalkers viewer'")
-    walker_set = read_walker_set(args.walkers)
+    walker_set = read_walker_set(args.walkers, lazy=True)  # read as they are fitted, in chunks
     components = args.components
     if args.axes:
         from .axes import read_axes
