@@ -111,8 +111,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise CommandError("--screenshot saves pictures of the window, and --no-window has none: "
                            "leave out --no-window (a pilot under Xvfb: xvfb-run -a -s '-screen 0 "
                            "WIDTHxHEIGHTx24' …).")
+    if args.all_observers and not args.no_window:
+        raise CommandError("--all-observers runs every observer of the schedule in turn, which "
+                           "only the simulated observer can: use it with --simulate --no-window.")
     if args.observer is not None:
         check_bids_label("observer id", args.observer)
+    elif args.all_observers:
+        pass
     elif args.no_window:
         raise CommandError("--observer ID is needed with --no-window (without a window there is "
                            "no dialog to ask for it).")
@@ -133,6 +138,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         settings, line = apply_monitor_profile(settings, profile)
         print(line)
     schedule = read_schedule(args.schedule)
+    if args.all_observers:
+        return _run_all_observers(args, schedule, data_dir, settings)
     if args.observer is None:
         from .dialog import ask_observer
 
@@ -183,6 +190,31 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{len(shots)} screenshot(s) in {args.screenshot}"
               + (f": {', '.join(p.name for p in shots[:4])}{', …' if len(shots) > 4 else ''}"
                  if shots else ""))
+    return 0
+
+
+def _run_all_observers(args: argparse.Namespace, schedule, data_dir: Path, settings) -> int:
+    """``run --all-observers --simulate --no-window``: each observer of the schedule in turn, as
+    ``run --observer ID`` would run them (the same files, the same seeds, one lock at a time)."""
+    from .headless import HeadlessDisplay
+
+    observers = list(dict.fromkeys(r.observer for r in schedule))
+    if args.session is not None:
+        observers = [o for o in observers if any(r.observer == o and r.session == args.session
+                                                 for r in schedule)]
+        if not observers:
+            raise CommandError(f"--session {args.session}: no observer of the schedule "
+                               f"{args.schedule} has that session.")
+    walker_set = read_walker_set(args.walkers)
+    started, done, stopped = time.monotonic(), 0, False
+    for observer in observers:
+        results = run_observer(schedule, observer, walker_set, args.walkers, data_dir, settings,
+                               lambda: HeadlessDisplay(settings), simulate=True,
+                               session=args.session, report=print)
+        done += sum(r.status == "complete" for r in results)
+        stopped = stopped or any(r.status == "stopped" for r in results)
+    print(f"{len(observers)} observer(s): {done} session(s) finished in this run"
+          f"{', some stopped early' if stopped else ''} ({time.monotonic() - started:.1f} s)")
     return 0
 
 
@@ -324,9 +356,13 @@ def build_parser(prog: str = "python -m experiment") -> argparse.ArgumentParser:
     run.add_argument("--schedule", required=True, metavar="CSV",
                      help="the study's schedule (from 'eigenwalkers schedule'): the "
                           "observer's rows give the sessions' scales, viewpoints and seeds")
-    run.add_argument("--observer", metavar="ID",
+    who = run.add_mutually_exclusive_group()
+    who.add_argument("--observer", metavar="ID",
                      help="observer id (e.g. 01); without it PsychoPy's dialog asks for the "
                           "observer and the session")
+    who.add_argument("--all-observers", action="store_true",
+                     help="with --simulate --no-window: every observer of the schedule in turn, "
+                          "in this one process (a pilot of a large study)")
     run.add_argument("--walkers", required=True, metavar="SET_DIR", help="walker set folder")
     run.add_argument("--data-dir", required=True, metavar="DIR",
                      help="data folder (sub-<observer>/ is made inside)")

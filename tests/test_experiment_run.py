@@ -510,3 +510,43 @@ def test_no_window_path_does_not_import_psychopy():
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                             text=True, timeout=60)
     assert result.stdout.split() == ["False", "False"], result.stderr
+
+
+def test_all_observers_run_in_one_process_as_one_at_a_time(study, tmp_path, capsys):
+    """run --all-observers --simulate --no-window: the files `run --observer ID` makes, for every
+    observer of the schedule (the same trials and answers; only the clock times differ)."""
+    walkers, schedule = study
+    common = ["--schedule", str(schedule), "--walkers", str(walkers), "--simulate", "--no-window"]
+    assert main(["run", *common, "--all-observers", "--data-dir", str(tmp_path / "all")]) == 0
+    assert "2 observer(s): 6 session(s) finished in this run" in capsys.readouterr().out
+    for observer in ("01", "02"):
+        assert main(["run", *common, "--observer", observer, "--data-dir",
+                     str(tmp_path / "one")]) == 0
+    capsys.readouterr()
+    kept = ["observer", "session", "trial", "walker_id", "rating", "rt_s", "seed", "left_label"]
+    for observer in ("01", "02"):
+        together, alone = _files(tmp_path / "all", observer), _files(tmp_path / "one", observer)
+        assert [p.name for p in together] == [p.name for p in alone] and len(together) == 3
+        for a, b in zip(together, alone):
+            assert [[r[c] for c in kept] for r in read_rows(a)] == \
+                   [[r[c] for c in kept] for r in read_rows(b)]
+    assert main(["run", *common, "--all-observers", "--data-dir", str(tmp_path / "all")]) == 0
+    out = capsys.readouterr().out
+    assert "Session 3 of observer 02 is already complete" in out
+    assert "2 observer(s): 0 session(s) finished in this run" in out
+
+
+def test_all_observers_needs_the_simulated_observer_without_a_window(study, tmp_path, capsys):
+    walkers, schedule = study
+    common = ["run", "--schedule", str(schedule), "--walkers", str(walkers), "--data-dir",
+              str(tmp_path / "d")]
+    assert main([*common, "--all-observers", "--simulate"]) == 1
+    assert ("--all-observers runs every observer of the schedule in turn, which only the "
+            "simulated observer can: use it with --simulate --no-window.") in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*common, "--all-observers", "--observer", "01", "--simulate", "--no-window"])
+    assert "argument --observer: not allowed with argument --all-observers" in \
+        capsys.readouterr().err
+    assert main([*common, "--all-observers", "--simulate", "--no-window", "--session", "9"]) == 1
+    assert "--session 9: no observer of the schedule" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
