@@ -74,6 +74,42 @@ def overfitting_warning(n_components: int, n_walkers: int, n_groups: int | None 
             "(k_sensitivity.png, k_sensitivity.csv) before quoting a figure.")
 
 
+MORE_K_GAIN = 0.1
+"""A cross-validated figure (r, or accuracy as a share) higher by more than this at a larger k that
+the overfitting rule allows is noted: the chosen k may be too few for the set."""
+
+
+def more_components_notes(sensitivity, chosen_k: int, n_walkers: int,
+                          n_groups: int | None = None) -> list[str]:
+    """One sentence per axis whose headline cross-validated figure in the k-sensitivity table
+    (:func:`analysis.sensitivity.k_sensitivity`) rises by more than :data:`MORE_K_GAIN` at some
+    k > ``chosen_k`` that still passes the overfitting rule (:func:`largest_safe_k`): the default
+    15 eigenwalkers describe 80 walkers but may be too few for 800."""
+    safe = largest_safe_k(n_walkers, n_groups)
+    notes = []
+    if sensitivity is None or not len(sensitivity):
+        return notes
+    for axis, rows in sensitivity.groupby("axis", sort=False):
+        chosen = rows[rows["k"] == chosen_k]
+        larger = rows[(rows["k"] > chosen_k) & (rows["k"] <= safe)].dropna(subset=["value"])
+        if chosen.empty or larger.empty or not np.isfinite(chosen["value"].iloc[0]):
+            continue
+        at = float(chosen["value"].iloc[0])
+        best = larger.loc[larger["value"].idxmax()]
+        if float(best["value"]) - at <= MORE_K_GAIN:
+            continue
+        figure, validation = str(best["figure"]), str(best["validation"])
+        shown = (lambda v: f"{100 * v:.0f}%") if figure == "accuracy" else (lambda v: f"{v:.2f}")
+        notes.append(
+            f"Axis {axis}: its {validation} {figure} is {shown(at)} at the chosen k = {chosen_k} "
+            f"but {shown(float(best['value']))} at k = {int(best['k'])}, which the overfitting "
+            f"rule still allows (k ≤ {safe}): {chosen_k} eigenwalkers may be too few for this "
+            "set. See the k-sensitivity figure; a k picked from that curve makes its figure "
+            "optimistic, so fix k on other grounds (e.g. --components 0.9 for 90% of the "
+            "variance) or confirm it on new walkers.")
+    return notes
+
+
 def disagreement_note(metrics: AxisMetrics, alpha: float = 0.05) -> str | None:
     """One sentence when the headline figure looks strong but its permutation p-value is not
     significant (few independent groups behind many walkers); None otherwise."""

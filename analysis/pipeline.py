@@ -28,7 +28,7 @@ from stimuli.reference import PopulationReference
 from stimuli.space import EigenwalkerSpace, default_components
 from stimuli.walkerset import WalkerSet, read_walker_set
 
-from .caveats import overfitting_warning
+from .caveats import more_components_notes, overfitting_warning
 from .ceiling import noise_ceiling
 from .confounds import Confound, confounds, height_shares
 from .describe import describe_axis, feature_spread
@@ -346,8 +346,10 @@ def run_analysis(ratings_dir: Path | str | None, walkers_dir: Path | str, *,
             warning = overfitting_warning(space.n_components_, n_axis, g_axis, groups)
             if warning:
                 per_axis.append(f"Axis {result.axis.name}, fitted to {n_axis} walkers: {warning}")
+    more_k = more_components_notes(analysis.sensitivity, space.n_components_, space.n_walkers_,
+                                   n_groups)
     analysis.warnings = ([shared] if shared else []) + (
-        [analysis.overfitting] if analysis.overfitting else []) + per_axis + [
+        [analysis.overfitting] if analysis.overfitting else []) + per_axis + more_k + [
         f"Possible confound: {c.text()}." for c in analysis.confounds]
     for warning in analysis.warnings:  # the CLI prints them, the report shows them at the top
         logger.info("%s", warning)

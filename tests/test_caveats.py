@@ -13,6 +13,7 @@ import pytest
 from analysis.caveats import (
     disagreement_note,
     largest_safe_k,
+    more_components_notes,
     overfitting_warning,
     prediction_range_note,
     unstable_note,
@@ -240,3 +241,37 @@ def test_an_axis_fitted_to_fewer_walkers_is_checked_against_its_own(few_subjects
     assert "Axis age_years, fitted to 19 walkers: Likely overfitting: 7 eigenwalkers are many " \
            "against 19 walkers (the rule: k ≤ n/3 = 6)" in text
     assert "Axis weight_kg" not in text  # fitted to all 30: 7 ≤ 10
+
+
+def _sensitivity(axis: str, figure: str, values: dict[int, float]) -> pd.DataFrame:
+    return pd.DataFrame([{"axis": axis, "k": k, "validation": "leave-one-out", "figure": figure,
+                          "value": v, "chosen": k == 15} for k, v in values.items()])
+
+
+def test_a_figure_that_rises_past_the_chosen_k_is_noted():
+    """800 walkers, k = 15: nervous r 0.64 → 0.80 at k = 40 (what a new user saw) is noted;
+    a rise only beyond the overfitting rule's k ≤ n/3, or by at most 0.1, is not."""
+    rising = {15: 0.64, 20: 0.70, 30: 0.75, 40: 0.80}
+    table = pd.concat([_sensitivity("nervous", "r", rising),
+                       _sensitivity("sex", "accuracy", {15: 0.85, 25: 0.90, 40: 0.95}),
+                       _sensitivity("happy", "r", {15: 0.71, 40: 0.79})])
+    notes = more_components_notes(table, 15, 800)
+    assert notes == [
+        "Axis nervous: its leave-one-out r is 0.64 at the chosen k = 15 but 0.80 at k = 40, "
+        "which the overfitting rule still allows (k ≤ 266): 15 eigenwalkers may be too few for "
+        "this set. See the k-sensitivity figure; a k picked from that curve makes its figure "
+        "optimistic, so fix k on other grounds (e.g. --components 0.9 for 90% of the variance) "
+        "or confirm it on new walkers."]
+    # 80 walkers: k ≤ 26, so the rise at 30 and 40 does not count; 0.70 − 0.64 ≤ 0.1
+    assert more_components_notes(table, 15, 80) == []
+    # accuracies as percentages; groups limit k too (G − 2)
+    sex = _sensitivity("sex", "accuracy", {15: 0.70, 18: 0.85, 30: 0.95})
+    assert more_components_notes(sex, 15, 800, n_groups=20) == [
+        "Axis sex: its leave-one-out accuracy is 70% at the chosen k = 15 but 85% at k = 18, "
+        "which the overfitting rule still allows (k ≤ 18): 15 eigenwalkers may be too few for "
+        "this set. See the k-sensitivity figure; a k picked from that curve makes its figure "
+        "optimistic, so fix k on other grounds (e.g. --components 0.9 for 90% of the variance) "
+        "or confirm it on new walkers."]
+    assert more_components_notes(pd.DataFrame(), 15, 800) == []
+    assert more_components_notes(_sensitivity("x", "r", {15: float("nan"), 20: 0.9}), 15,
+                                 800) == []
