@@ -1,9 +1,10 @@
 """Rendering walkers to files: PNG frames, GIF and MP4 animations, grids of walkers; SVG and PDF
 stills (vector dots, for papers).
 
-Drawing uses matplotlib's Agg canvas (no display needed); animations are written with imageio (GIF
-through Pillow, MP4 through the ffmpeg binary that the ``imageio-ffmpeg`` package ships: the ``mp4``
-extra, ``pip install 'eigenwalkers[mp4]'``, which the plain install leaves out). Every panel
+Drawing uses matplotlib's Agg canvas (no display needed); animations are written with Pillow (GIF:
+grey frames through :func:`_write_grey_gif`, coloured ones through imageio) and imageio (MP4,
+through the ffmpeg binary that the ``imageio-ffmpeg`` package ships: the ``mp4`` extra,
+``pip install 'eigenwalkers[mp4]'``, which the plain install leaves out). Every panel
 of a picture uses the same millimetres-per-pixel scale, so sizes can be compared across panels.
 """
 
@@ -198,6 +199,8 @@ def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_p
 
 def _frames(panels: Sequence[Panel], times: np.ndarray, *, progress: bool, **layout
             ) -> np.ndarray:
+    """The frames: shape (n, height, width) of grey levels when every pixel of every frame is grey
+    (red = green = blue, as white on black), else (n, height, width, 3) RGB."""
     from tqdm.auto import tqdm
 
     figure, canvas, artists = _draw(panels, times, **layout)
@@ -210,7 +213,12 @@ def _frames(panels: Sequence[Panel], times: np.ndarray, *, progress: bool, **lay
     still = canvas.copy_from_bbox(figure.bbox)
     for artist in moving:
         artist.set_visible(True)
-    frames = []
+    height, width = np.asarray(canvas.buffer_rgba()).shape[:2]
+    # One plane a frame while the pixels are grey (a third of the memory, and copying one of the
+    # four bytes of each pixel is 20 times quicker than copying three); RGB from the first frame
+    # that is not.
+    grey = np.empty((len(times), height, width), np.uint8)
+    rgb = None
     for k in tqdm(range(len(times)), desc="Rendering", unit="frame", disable=not progress):
         canvas.restore_region(still)
         for points, dots, lines in artists:
@@ -219,8 +227,54 @@ def _frames(panels: Sequence[Panel], times: np.ndarray, *, progress: bool, **lay
                 lines.axes.draw_artist(lines)
             dots.set_offsets(points[k])
             dots.axes.draw_artist(dots)
-        frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
-    return np.stack(frames)
+        pixels = np.asarray(canvas.buffer_rgba())
+        if rgb is None:
+            plane = grey[k]
+            plane[...] = pixels[..., 0]
+            if np.array_equal(plane, pixels[..., 1]) and np.array_equal(plane, pixels[..., 2]):
+                continue
+            rgb = np.empty((len(times), height, width, 3), np.uint8)
+            rgb[:k] = grey[:k, :, :, None]
+            grey = None
+        rgb[k] = pixels[..., :3]
+    return grey if rgb is None else rgb
+
+
+def _write_grey_gif(path: Path, frames: np.ndarray, durations: Sequence[int]) -> None:
+    """Write grey-level frames (n, height, width) as a looping GIF whose decoded frames are
+    exactly ``frames``, as Pillow's own optimisation would, in a fifth of the time.
+
+    Each frame after the first holds only what changed since the one before: the pixels left as
+    they were are transparent (an index after the grey levels used), and Pillow crops the frame to
+    the box that changed. A frame equal to the one before is merged into it (its duration added), as
+    Pillow does. When the frames use all 256 grey levels, none is free for transparency, and the
+    frames are written whole (Pillow too has no index to spare then).
+    """
+    from PIL import Image
+
+    keep = [0, *(k for k in range(1, len(frames)) if not np.array_equal(frames[k], frames[k - 1]))]
+    merged = np.add.reduceat(np.asarray(durations, dtype=int), keep).tolist()
+    kept = [Image.fromarray(frames[k]) for k in keep]  # mode L
+    # The palette holds the grey levels used, darkest first, as Pillow's optimisation makes it
+    # (so the file reads back as before: a palette other than 0, 1, 2, ... reads as RGB).
+    # (Pillow's histogram and point are 5 and 3 times quicker here than numpy's bincount and take.)
+    levels = np.flatnonzero(np.sum([image.histogram() for image in kept], axis=0))
+    index = np.zeros(256, np.uint8)
+    index[levels] = np.arange(levels.size)
+    palette = np.repeat(levels.astype(np.uint8), 3).tobytes()
+    transparent = levels.size if levels.size < 256 else None
+    images = []
+    for k, grey in enumerate(kept):
+        image = grey.point(index.tolist())
+        if k and transparent is not None:
+            indices = np.array(image)
+            np.copyto(indices, np.uint8(transparent), where=frames[keep[k]] == frames[keep[k - 1]])
+            image = Image.fromarray(indices)
+            image.info["transparency"] = transparent
+        image.putpalette(palette)  # mode P
+        images.append(image)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
+                   duration=merged, loop=0, optimize=False)
 
 
 def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarray | None = None,
@@ -315,18 +369,23 @@ def render_panels(panels: Sequence[Panel], path: Path | str, *, times: np.ndarra
         logger.info("Wrote %s", path)
         return path
     frames = _frames(panels, times, progress=progress, **layout)
+    grey = frames.ndim == 3
+
+    def rgb() -> np.ndarray:
+        return np.repeat(frames[..., None], 3, axis=-1) if grey else frames
 
     def write(partial: Path) -> None:  # whole or not at all (stimuli.files.write_new)
         if suffix == ".png":
-            iio.imwrite(partial, frames[0], extension=".png", dpi=(dpi, dpi))
+            iio.imwrite(partial, rgb()[0], extension=".png", dpi=(dpi, dpi))
+        elif suffix == ".gif" and grey:  # white on black: no quantising
+            _write_grey_gif(partial, frames, gif_frame_ms(len(frames), fps))
         elif suffix == ".gif":
-            grey = (frames[..., :1] == frames).all()  # white on black: no quantising
-            iio.imwrite(partial, frames[..., 0] if grey else frames, extension=".gif",
+            iio.imwrite(partial, frames, extension=".gif",
                         duration=gif_frame_ms(len(frames), fps), loop=0)
         else:
             import imageio
 
-            imageio.mimwrite(partial, list(frames), format="FFMPEG", fps=fps, codec="libx264",
+            imageio.mimwrite(partial, list(rgb()), format="FFMPEG", fps=fps, codec="libx264",
                              quality=7, macro_block_size=16, pixelformat="yuv420p")
     write_new(path, write, replace=overwrite)
     logger.info("Wrote %s (%d frame%s)", path, len(frames), "" if len(frames) == 1 else "s")
