@@ -180,7 +180,10 @@ def _draw(panels: Sequence[Panel], times: np.ndarray, *, n_columns: int, panel_p
         axes.set_xlim(cx - half, cx + half)
         axes.set_ylim(cy - half, cy + half)
         if panel.title:
-            axes.set_title(panel.title, color=foreground, fontsize=title_size)
+            # y = 1 is where matplotlib's automatic placement leaves the title of an axes without
+            # ticks above it; given, it skips that placement, which measures the hidden axes'
+            # ticks at every draw (a third of a still's time).
+            axes.set_title(panel.title, color=foreground, fontsize=title_size, y=1.0)
         points = _screen_points(panel, times, inverted)
         dots = lines = None
         if style == "sticks":

@@ -159,3 +159,26 @@ def test_render_refuses_what_cannot_be_drawn(tmp_path):
                                          "walker with a positive gait frequency can be drawn"):
         render_walker(still, tmp_path / "s.png", title="a")
     assert not any(tmp_path.glob("[ts].*")) and not (tmp_path / "fast.gif").exists()
+
+
+@pytest.mark.parametrize("labels, dpi", [(["−3 SD (more sad)", "mean"], 100.0),
+                                         (["a label too long to share the line", "b"], 200.0)])
+def test_titles_stand_where_matplotlib_would_place_them(tmp_path, monkeypatch, labels, dpi):
+    """The panels' titles are given their place (y = 1, which skips matplotlib's automatic
+    placement, the slow part of a still); the pixels are those of the automatic placement, on one
+    line and on two."""
+    import matplotlib.axes
+
+    vectors = [WALKER, scramble(WALKER, seed=1)]
+    given = iio.imread(render_grid(vectors, tmp_path / "given.png", row_labels=labels,
+                                   panel_px=160, dpi=dpi))
+    set_title = matplotlib.axes.Axes.set_title
+
+    def automatic(self, label, *args, y=None, **kwargs):
+        return set_title(self, label, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "set_title", automatic)
+    placed = iio.imread(render_grid(vectors, tmp_path / "auto.png", row_labels=labels,
+                                    panel_px=160, dpi=dpi))
+    assert np.array_equal(given, placed)
+    assert (given[:20].max(axis=-1) > 128).any()  # the titles are drawn
