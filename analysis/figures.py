@@ -95,6 +95,17 @@ def _written(path: Path) -> None:
         callback(Path(path))
 
 
+def figure_formats() -> tuple[str, ...]:
+    """The formats :func:`figure_options` asks for beside each PNG now (none outside it)."""
+    return _options().formats
+
+
+def announce_written(path: Path) -> None:
+    """Tell the ``on_written`` callback of :func:`figure_options` of a file that a figure drawn
+    elsewhere (in a worker process) wrote."""
+    _written(path)
+
+
 def _figure(width: float, height: float):
     from matplotlib.figure import Figure
 

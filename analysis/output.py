@@ -24,9 +24,11 @@ Files (see the README's "Analysing ratings"):
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +43,7 @@ from .pipeline import Analysis
 from .predict import LINEARISATION, prediction_table
 from .report import build_report, count
 from .viewpoint import viewpoint_text
+from .workers import run_jobs
 
 logger = logging.getLogger(__name__)
 
@@ -171,38 +174,71 @@ def axis_metrics(analysis: Analysis) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(METRIC_COLUMNS))
 
 
-def _figures(analysis: Analysis, folder: Path, *, animations: bool) -> dict[str, Path]:
-    folder.mkdir()
-    made = {"variance": fig.explained_variance(analysis.space, folder / "explained_variance.png")}
+def _figure_jobs(analysis: Analysis, folder: Path, *, animations: bool
+                 ) -> dict[str, Callable[[], Path]]:
+    """Every figure of the report: its key in the report and what draws it, in the report's
+    order."""
+    job = functools.partial
+    jobs = {"variance": job(fig.explained_variance, analysis.space,
+                            folder / "explained_variance.png")}
     if analysis.ratings is not None and analysis.ratings.trials["included"].any():
-        made["scores"] = fig.score_distributions(analysis.ratings,
-                                                 folder / "score_distributions.png")
-        made["viewpoints"] = fig.viewpoint_agreement(analysis.ratings,
-                                                     folder / "viewpoint_agreement.png")
+        jobs["scores"] = job(fig.score_distributions, analysis.ratings,
+                             folder / "score_distributions.png")
+        jobs["viewpoints"] = job(fig.viewpoint_agreement, analysis.ratings,
+                                 folder / "viewpoint_agreement.png")
     if analysis.predictions is not None:
-        made["predictions"] = fig.population_map(analysis.population, analysis.predictions,
-                                                 folder / "predicted_walkers.png")
+        jobs["predictions"] = job(fig.population_map, analysis.population, analysis.predictions,
+                                  folder / "predicted_walkers.png")
     if analysis.sensitivity is not None and len(analysis.sensitivity):
-        made["k_sensitivity"] = fig.k_sensitivity(analysis.sensitivity,
-                                                  folder / "k_sensitivity.png")
+        jobs["k_sensitivity"] = job(fig.k_sensitivity, analysis.sensitivity,
+                                    folder / "k_sensitivity.png")
     for result in analysis.axes:
         name = result.axis.name
-        made[f"{name}:loadings"] = fig.axis_loadings(result, folder / f"axis_{name}_loadings.png")
-        made[f"{name}:fit"] = fig.axis_fit(result, folder / f"axis_{name}_fit.png")
-        made[f"{name}:walkers"] = fig.axis_walkers(analysis.space, result,
-                                                   folder / f"axis_{name}_walkers.png")
+        jobs[f"{name}:loadings"] = job(fig.axis_loadings, result,
+                                       folder / f"axis_{name}_loadings.png")
+        jobs[f"{name}:fit"] = job(fig.axis_fit, result, folder / f"axis_{name}_fit.png")
+        jobs[f"{name}:walkers"] = job(fig.axis_walkers, analysis.space, result,
+                                      folder / f"axis_{name}_walkers.png")
         if result.axis.pattern is not None:
-            made[f"{name}:pattern"] = fig.axis_walkers(
-                analysis.space, result, folder / f"axis_{name}_pattern.png", direction="pattern")
+            jobs[f"{name}:pattern"] = job(fig.axis_walkers, analysis.space, result,
+                                          folder / f"axis_{name}_pattern.png",
+                                          direction="pattern")
         if animations:
-            made[f"{name}:animation"] = fig.axis_walkers(
-                analysis.space, result, folder / f"axis_{name}_walkers.gif", fps=15.0)
+            jobs[f"{name}:animation"] = job(fig.axis_walkers, analysis.space, result,
+                                            folder / f"axis_{name}_walkers.gif", fps=15.0)
             # the still's panel and dot size: the report shows it beside the pattern's still
-    return made
+    return jobs
+
+
+def _figures(analysis: Analysis, folder: Path, *, animations: bool,
+             workers: int | None = None) -> dict[str, Path]:
+    """Draw every figure into ``folder`` (new), in :func:`analysis.workers.run_jobs`' worker
+    processes, the animations first (they take the longest); each file written is announced
+    (:func:`analysis.figures.figure_options`) here, as its figure is done."""
+    folder.mkdir()
+    jobs = _figure_jobs(analysis, folder, animations=animations)
+    keys = sorted(jobs, key=lambda key: not key.endswith(":animation"))  # stable: report's order
+    formats = fig.figure_formats()
+
+    def job(key: str) -> Callable[[], tuple[Path, list[Path]]]:
+        def draw() -> tuple[Path, list[Path]]:
+            written: list[Path] = []
+            with fig.figure_options(formats, on_written=written.append):
+                return jobs[key](), written
+        return draw
+
+    def announce(_: int, result: tuple[Path, list[Path]]) -> None:
+        for path in result[1]:
+            fig.announce_written(path)
+
+    results = run_jobs([job(key) for key in keys], workers=workers, on_done=announce)
+    made = dict(zip(keys, (path for path, _ in results), strict=True))
+    return {key: made[key] for key in jobs}
 
 
 def write_outputs(analysis: Analysis, out_dir: Path | str, *, figures: bool = True,
-                  animations: bool = True, overwrite: bool = False, command: str = "") -> Path:
+                  animations: bool = True, overwrite: bool = False, command: str = "",
+                  workers: int | None = None) -> Path:
     """Write every output of an analysis into ``out_dir``, all or nothing.
 
     Parameters
@@ -215,6 +251,10 @@ def write_outputs(analysis: Analysis, out_dir: Path | str, *, figures: bool = Tr
     overwrite : bool
     command : str
         The command line, quoted in the report.
+    workers : int, optional
+        Processes drawing the figures (:func:`analysis.workers.run_jobs`; default
+        :func:`analysis.workers.default_workers`, the cores available, at most 4; 1 draws them
+        in this process). The figures are the same with any number.
 
     Returns
     -------
@@ -229,7 +269,8 @@ def write_outputs(analysis: Analysis, out_dir: Path | str, *, figures: bool = Tr
 
     def write(partial: Path) -> None:
         written = _tables(analysis, partial)
-        made = _figures(analysis, partial / "figures", animations=animations) if figures else {}
+        made = (_figures(analysis, partial / "figures", animations=animations, workers=workers)
+                if figures else {})
         written += sorted(made.values())
         listed = [*(p.relative_to(partial) for p in written), Path("report.html"), Path(MANIFEST)]
         html = build_report(analysis, made, listed, command=command)

@@ -1,0 +1,153 @@
+"""Independent jobs run in forked worker processes, with their errors raised as in one process.
+
+:func:`run_jobs` runs callables without arguments (the analysis's figures: each draws its files)
+in :func:`default_workers` processes forked from this one, so they share what this process has
+loaded and computed without copying it, and hands back their results in order. An error in a job
+is raised here, with its type, message and attributes (also for exception classes that the standard
+pickling cannot rebuild, such as :class:`stimuli.checks.ParameterError`), after the jobs already
+running have finished and the others are cancelled, so that nothing is still being written when the
+caller cleans up. With one worker, or where processes cannot be forked (not Linux), the jobs run
+here, one after the other.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import multiprocessing
+import os
+import pickle
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+MAX_WORKERS = 4
+"""The most worker processes :func:`default_workers` proposes (the figures of an analysis are
+about 30 jobs, of which the 5 animations take most of the time)."""
+
+
+def can_fork() -> bool:
+    """Whether worker processes are forked (Linux): elsewhere the jobs run in this process."""
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+
+
+def default_workers() -> int:
+    """The cores this process may run on, at most :data:`MAX_WORKERS`; 1 where processes cannot be
+    forked."""
+    if not can_fork():
+        return 1
+    return max(1, min(len(os.sched_getaffinity(0)), MAX_WORKERS))
+
+
+def _rebuilt(kind: type, args: tuple, state: dict) -> BaseException:
+    error = kind.__new__(kind)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
+
+class _ErrorPickler(pickle.Pickler):
+    """Pickles an exception as its class, args and attributes, without calling its ``__init__``
+    again when it is unpickled (which fails for classes whose ``__init__`` takes other arguments
+    than their ``args``)."""
+
+    def reducer_override(self, obj):
+        if isinstance(obj, BaseException):
+            return _rebuilt, (type(obj), obj.args, dict(getattr(obj, "__dict__", {})))
+        return NotImplemented
+
+
+class _Failure:
+    """A job's exception, pickled so that it is rebuilt in the parent as it was, and the worker's
+    traceback."""
+
+    def __init__(self, error: BaseException):
+        self.traceback = "".join(traceback.format_exception(error))
+        try:
+            plain = pickle.dumps(error)
+            rebuilt = pickle.loads(plain)
+            same = type(rebuilt) is type(error) and str(rebuilt) == str(error)
+        except Exception:  # noqa: BLE001 - any failure to round-trip means the other way
+            same = False
+        if same:
+            self.pickled = plain
+        else:
+            buffer = io.BytesIO()
+            _ErrorPickler(buffer).dump(error)
+            self.pickled = buffer.getvalue()
+
+    def error(self) -> BaseException:
+        return pickle.loads(self.pickled)
+
+
+class WorkerTraceback(Exception):
+    """Where a job's error was raised in its worker process: the ``__cause__`` of the error that
+    :func:`run_jobs` raises (as :mod:`concurrent.futures` does), so a traceback shows it."""
+
+    def __str__(self) -> str:
+        return f"\n\n(in the worker process)\n{self.args[0]}"
+
+
+_JOBS: Sequence[Callable[[], Any]] = ()
+
+
+def _install(jobs: Sequence[Callable[[], Any]]) -> None:
+    global _JOBS
+    _JOBS = jobs  # inherited by the fork, not pickled
+
+
+def _run(index: int) -> tuple[bool, Any]:
+    try:
+        return True, _JOBS[index]()
+    except BaseException as error:  # noqa: BLE001 - every error goes back to the parent
+        return False, _Failure(error)
+
+
+def run_jobs(jobs: Sequence[Callable[[], Any]], *, workers: int | None = None,
+             on_done: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """Run every job and return their results, in the order of ``jobs``.
+
+    Parameters
+    ----------
+    jobs : sequence of callables without arguments
+        Started in this order (put the longest first); each job's result must pickle.
+    workers : int, optional
+        Worker processes (default :func:`default_workers`); with 1, or where processes cannot be
+        forked, the jobs run in this process.
+    on_done : callable, optional
+        Called here with a job's index and result as each job finishes.
+
+    Raises
+    ------
+    BaseException
+        The first error of a job to fail, as the job raised it (its ``__cause__`` a
+        :class:`WorkerTraceback`, from a worker).
+    """
+    workers = default_workers() if workers is None else workers
+    results: list[Any] = [None] * len(jobs)
+    if workers <= 1 or len(jobs) <= 1 or not can_fork():
+        for index, job in enumerate(jobs):
+            results[index] = job()
+            if on_done is not None:
+                on_done(index, results[index])
+        return results
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_install, initargs=(jobs,),
+                               mp_context=multiprocessing.get_context("fork"))
+    try:
+        futures = {pool.submit(_run, index): index for index in range(len(jobs))}
+        for future in as_completed(futures):
+            done, value = future.result()
+            if not done:
+                raise value.error() from WorkerTraceback(value.traceback)
+            results[futures[future]] = value
+            if on_done is not None:
+                on_done(futures[future], value)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)  # nothing still writing once this returns
+        raise
+    pool.shutdown(wait=True)
+    return results
