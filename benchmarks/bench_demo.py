@@ -2,10 +2,12 @@
 
 Runs ``scripts/demo.py`` (what ``make demo`` runs once the venv and the bundled default set exist)
 ``--repeats`` times in fresh processes, each into a new temporary folder, and prints per run its
-wall time, its CPU time (user + system, of the process and any it started; the demo runs its
-commands in one process with one BLAS thread, so this is about its time on one core of its own) and
-its peak memory, then the medians and the load average. ``--no-animations`` times it without the
-GIFs (``--repeats`` runs of each, alternating, and the ratio).
+wall time, its CPU time (user + system, of the process and of the processes it started: the demo
+runs its commands in one process with one BLAS thread, and the analysis draws its figures in
+worker processes forked from it, one a core, at most 4) and its peak memory, then the medians and
+the load average. On an idle machine the wall time is below the CPU time (the figures take two
+cores); on a busy one, the CPU time is what compares across runs. ``--no-animations`` times it
+without the GIFs (``--repeats`` runs of each, alternating, and the ratio).
 
 Run: ``.venv/bin/python benchmarks/bench_demo.py [--repeats 1] [--no-animations]``
 """
@@ -52,6 +54,10 @@ def main() -> None:
     print(blas_configuration())
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')} (the demo's "
           "commands limit BLAS to one thread themselves)")
+    from analysis.workers import default_workers
+
+    print(f"figures drawn by {default_workers()} worker process(es) (analysis.workers; their "
+          "CPU time is in the demo's)")
     print(machine_load())
     variants = {"make demo": ()}
     if args.no_animations:
