@@ -60,7 +60,10 @@ def run_side_by_side(commands: list[tuple[str, ...]]) -> None:
             out, err = io.StringIO(), io.StringIO()
             with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
                 print(_echo(args))
-                status = eigenwalkers(list(args))
+                try:
+                    status = eigenwalkers(list(args))
+                except SystemExit as stop:  # argparse's refusals: their message is in err
+                    status = stop.code if isinstance(stop.code, int) else 1
             return status, out.getvalue(), err.getvalue()
         return command
 
