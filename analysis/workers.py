@@ -6,17 +6,20 @@ loaded and computed without copying it, and hands back their results in order. A
 is raised here, with its type, message and attributes (also for exception classes that the standard
 pickling cannot rebuild, such as :class:`stimuli.checks.ParameterError`), after the jobs already
 running have finished and the others are cancelled, so that nothing is still being written when the
-caller cleans up. With one worker, or where processes cannot be forked (not Linux), the jobs run
+caller cleans up; and a worker dies with the process that forked it (killed, say), rather than go
+on writing. With one worker, or where processes cannot be forked (not Linux), the jobs run
 here, one after the other.
 """
 
 from __future__ import annotations
 
+import ctypes
 import io
 import logging
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Sequence
@@ -95,8 +98,25 @@ class WorkerTraceback(Exception):
 _JOBS: Sequence[Callable[[], Any]] = ()
 
 
-def _install(jobs: Sequence[Callable[[], Any]]) -> None:
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this worker when the process that forked it dies (Linux's
+    ``PR_SET_PDEATHSIG``): a worker of a killed command must not go on writing into the output
+    that the next run cleans up."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # no prctl: the worker ends when its job queue is gone
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _install(jobs: Sequence[Callable[[], Any]], parent: int) -> None:
     global _JOBS
+    _die_with(parent)
     _JOBS = jobs  # inherited by the fork, not pickled
 
 
@@ -135,7 +155,8 @@ def run_jobs(jobs: Sequence[Callable[[], Any]], *, workers: int | None = None,
             if on_done is not None:
                 on_done(index, results[index])
         return results
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_install, initargs=(jobs,),
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_install,
+                               initargs=(jobs, os.getpid()),
                                mp_context=multiprocessing.get_context("fork"))
     try:
         futures = {pool.submit(_run, index): index for index in range(len(jobs))}

@@ -73,3 +73,49 @@ def test_an_error_in_process_is_the_jobs_own():
     with pytest.raises(ParameterError, match="at most 50") as caught:
         run_jobs([_refuse], workers=1)
     assert caught.value.__cause__ is None
+
+
+def _alive(pid: int) -> bool:
+    """Running, and not a zombie waiting for its new parent to reap it."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+CHILD = """
+import os, sys, time
+from pathlib import Path
+from analysis.workers import run_jobs
+here = Path(sys.argv[1])
+def job(k):
+    def sleep():
+        (here / f"pid-{k}").write_text(str(os.getpid()))
+        time.sleep(60)
+    return sleep
+run_jobs([job(k) for k in range(4)], workers=2)
+"""
+
+
+@needs_fork
+def test_workers_die_with_a_killed_parent(tmp_path):
+    """A killed command's workers are killed too, rather than go on writing into its output."""
+    import signal
+    import subprocess
+    import sys
+
+    parent = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path)])
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("pid-*"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        pids = [int(p.read_text()) for p in tmp_path.glob("pid-*")]
+        assert len(pids) == 2 and all(_alive(pid) for pid in pids)
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in pids)
