@@ -363,7 +363,16 @@ _PARSED: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 _PARSED_SIZE = [0]
 PARSED_CACHE_BYTES = 256 * 2**20
 """Trajectories already read and checked are kept (by the hash of the file's bytes) up to this
-many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap."""
+many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap.
+The least recently used go first; :func:`read_walker_set` keeps no more than the first walker of
+a set that would not fit (reading it again would find none of the others: each would have pushed
+out an earlier one), which saves hashing and copying them."""
+
+
+def _content_key(raw: bytes) -> bytes:
+    """The cache key of a file's bytes: SHA-256, which CPUs with SHA extensions hash at about
+    1.4 GB/s (blake2b: 0.8 GB/s)."""
+    return hashlib.sha256(raw).digest()[:16]
 
 
 def read_trajectory(path: Path | str, walker_id: str | None = None, *,
@@ -372,6 +381,11 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
 
     A file whose bytes were read and checked before in this process is not parsed again (unless
     ``cache`` is false); the walker returned holds copies.
+
+    A file in the layout :func:`write_walker_set` writes is parsed by a quicker route
+    (:func:`_plain_values`); any other file, and every damaged one, by the checked reader
+    (:func:`_checked_values`), whose messages name the line and the column. Both give the same
+    numbers, bit for bit.
 
     Raises
     ------
@@ -384,16 +398,65 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
     path = Path(path)
     if walker_id is None:
         walker_id = path.name.removesuffix(".gz").removesuffix(".csv")
-    key = None
+    raw = key = None
     if cache:
         try:
-            key = hashlib.blake2b(path.read_bytes(), digest_size=16).digest()
+            raw = path.read_bytes()
         except OSError as err:
             raise unreadable_file(path, err) from err
+        key = _content_key(raw)
         if key in _PARSED:
             _PARSED.move_to_end(key)
             time_s, positions = _PARSED[key]
             return Walker(walker_id, time_s.copy(), positions.copy())
+    values = _plain_values(path, raw)
+    if values is None:
+        values = _checked_values(path)
+    if values.shape[0] < MIN_FRAMES:
+        raise WalkerSetError(path, f"has {values.shape[0]} frames; at least {MIN_FRAMES} are "
+                                   "needed to fit a gait", line=2)
+    steps = np.diff(values[:, 0])
+    if (steps <= 0).any():
+        k = int(np.argmax(steps <= 0)) + 1
+        raise WalkerSetError(path, f"time {values[k, 0]:g} s does not increase on the previous "
+                                   f"{values[k - 1, 0]:g} s", line=k + 2, column="time_s")
+    step = float(np.median(steps))
+    if step > MAX_FRAME_STEP_S:
+        hint = (" It looks like milliseconds: time_s must be in seconds (divide it by 1000)."
+                if 1.0 <= step <= 100.0 else " time_s must be in seconds.")
+        raise WalkerSetError(path, f"time_s advances by {step:g} per frame, a sampling rate of "
+                                   f"{1 / step:.3g} Hz (at least {1 / MAX_FRAME_STEP_S:g} Hz is "
+                                   f"needed).{hint}", line=3, column="time_s")
+    positions = values[:, 1:].reshape(-1, N_JOINTS, 3)
+    walker = Walker(walker_id, values[:, 0], positions)
+    _warn_if_implausible(walker, path)
+    if key is not None:
+        _PARSED[key] = (walker.time_s.copy(), walker.positions.copy())
+        _PARSED_SIZE[0] += _array_bytes(walker)
+        while _PARSED_SIZE[0] > PARSED_CACHE_BYTES:
+            _, (t, p) = _PARSED.popitem(last=False)
+            _PARSED_SIZE[0] -= t.nbytes + p.nbytes
+    return walker
+
+
+def _array_bytes(walker: Walker) -> int:
+    return walker.time_s.nbytes + walker.positions.nbytes
+
+
+def _within_limits(values: np.ndarray) -> bool:
+    """Whether every value is finite and within :data:`MAX_ABS_TIME_S` (time_s, the first column)
+    or :data:`MAX_ABS_COORDINATE_MM` (the rest)."""
+    if values.size == 0:
+        return True
+    time_s, coordinates = values[:, 0], values[:, 1:]  # min and max are NaN if a value is NaN
+    return bool(-MAX_ABS_TIME_S <= time_s.min() and time_s.max() <= MAX_ABS_TIME_S
+                and -MAX_ABS_COORDINATE_MM <= coordinates.min()
+                and coordinates.max() <= MAX_ABS_COORDINATE_MM)
+
+
+def _checked_values(path: Path) -> np.ndarray:
+    """The values of any trajectory file, checked, with a message naming the line and the column
+    of the first problem (the header, a cell that is not a finite number or is too large)."""
     try:
         with _open_text(path) as handle:
             first = handle.readline()
@@ -417,34 +480,58 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
     except (ValueError, pd.errors.ParserError):
         raise _locate_bad_cell(path, header) from None
     values = table.to_numpy()
-    if (not np.isfinite(values).all() or (np.abs(values[:, 0]) > MAX_ABS_TIME_S).any()
-            or (np.abs(values[:, 1:]) > MAX_ABS_COORDINATE_MM).any()):
+    if not _within_limits(values):
         raise _locate_bad_cell(path, header)
-    if values.shape[0] < MIN_FRAMES:
-        raise WalkerSetError(path, f"has {values.shape[0]} frames; at least {MIN_FRAMES} are "
-                                   "needed to fit a gait", line=2)
-    steps = np.diff(values[:, 0])
-    if (steps <= 0).any():
-        k = int(np.argmax(steps <= 0)) + 1
-        raise WalkerSetError(path, f"time {values[k, 0]:g} s does not increase on the previous "
-                                   f"{values[k - 1, 0]:g} s", line=k + 2, column="time_s")
-    step = float(np.median(steps))
-    if step > MAX_FRAME_STEP_S:
-        hint = (" It looks like milliseconds: time_s must be in seconds (divide it by 1000)."
-                if 1.0 <= step <= 100.0 else " time_s must be in seconds.")
-        raise WalkerSetError(path, f"time_s advances by {step:g} per frame, a sampling rate of "
-                                   f"{1 / step:.3g} Hz (at least {1 / MAX_FRAME_STEP_S:g} Hz is "
-                                   f"needed).{hint}", line=3, column="time_s")
-    positions = values[:, 1:].reshape(-1, N_JOINTS, 3)
-    walker = Walker(walker_id, values[:, 0], positions)
-    _warn_if_implausible(walker, path)
-    if key is not None:
-        _PARSED[key] = (walker.time_s.copy(), walker.positions.copy())
-        _PARSED_SIZE[0] += walker.time_s.nbytes + walker.positions.nbytes
-        while _PARSED_SIZE[0] > PARSED_CACHE_BYTES:
-            _, (t, p) = _PARSED.popitem(last=False)
-            _PARSED_SIZE[0] -= t.nbytes + p.nbytes
-    return walker
+    return values
+
+
+_PLAIN_HEADER = (",".join(TRAJECTORY_COLUMNS) + "\n").encode("ascii")
+_PLAIN_CHARACTERS = b"0123456789.-,\n"
+_PLAIN_HEADER_LETTERS = _PLAIN_HEADER.translate(None, _PLAIN_CHARACTERS)
+
+
+def _plain_values(path: Path, raw: bytes | None) -> np.ndarray | None:
+    """The values of a trajectory file in the writer's layout, or None for any other file.
+
+    The layout: a name ending in ``.csv`` or ``.csv.gz``, exactly the header line of
+    :data:`TRAJECTORY_COLUMNS`, then lines made only of digits, ``.``, ``-``, commas and ``\\n``,
+    each of 46 cells, every value finite and within the limits of :func:`_within_limits`. Such a
+    file holds no quotes, spaces or other line ends, so its cells are the very strings that
+    :func:`_checked_values` reads, and pandas converts them with the same function: the values are
+    the same, bit for bit. (None of pandas' missing-value words is made of these characters; an
+    empty cell, a short or a long row fail here.) It is quicker only because pandas neither looks
+    for missing values nor names 46 columns, and parses the file in one piece rather than in
+    chunks (``low_memory=False``, which changes no number of a column typed float). Any other or
+    damaged file gives None, and :func:`_checked_values` then reads it and names its problem.
+
+    ``raw`` is the file's bytes if they were read already.
+    """
+    if not path.name.endswith((".csv", ".csv.gz")):
+        return None
+    try:
+        if raw is None:
+            raw = path.read_bytes()
+        if path.suffix == ".gz":  # one whole gzip member, its checksum right, nothing after it
+            packed = zlib.decompressobj(wbits=31)
+            raw = packed.decompress(raw)
+            if not packed.eof or packed.unused_data:
+                return None
+    except (OSError, zlib.error):
+        return None
+    # the header, then only the characters of plain numbers (what is left of the whole file once
+    # they are deleted is what is left of the header alone)
+    if (not raw.startswith(_PLAIN_HEADER)
+            or raw.translate(None, _PLAIN_CHARACTERS) != _PLAIN_HEADER_LETTERS):
+        return None
+    try:
+        table = pd.read_csv(io.BytesIO(raw), header=None, skiprows=1, dtype=np.float64,
+                            na_filter=False, engine="c", low_memory=False)
+    except ValueError:  # a cell that is not a number, a short or a long row; or no rows
+        return None
+    values = table.to_numpy()
+    if values.shape[1] != len(TRAJECTORY_COLUMNS) or not _within_limits(values):
+        return None
+    return values
 
 
 def _warn_if_implausible(walker: Walker, path: Path) -> None:
@@ -455,6 +542,32 @@ def _warn_if_implausible(walker: Walker, path: Path) -> None:
         logger.warning("%s: the head is %.0f units above the ankles; walker sets are in "
                        "millimetres, so a body of %.0f mm is implausible (expected %g to %g mm).",
                        path, height, height, low, high)
+
+
+def _warn_unlisted(folder: Path, files: dict[str, Path]) -> None:
+    """Warn of trajectory files in ``folder`` that walkers.csv does not list (a row deleted by
+    hand): they are not part of the set. Other CSV files (their first line is not the trajectory
+    header) are not trajectories and pass in silence."""
+    listed = {p.name for p in files.values()}
+    header = ",".join(TRAJECTORY_COLUMNS)
+    unlisted = []
+    for candidate in sorted(folder.iterdir()):
+        name = candidate.name
+        if name in listed or not name.endswith((".csv", ".csv.gz")) or name.startswith("walkers."):
+            continue
+        try:
+            with _open_text(candidate) as handle:
+                first = handle.readline().strip()
+        except UNREADABLE:
+            continue
+        if first.replace(" ", "") == header:
+            unlisted.append(name)
+    if unlisted:
+        shown = ", ".join(unlisted[:5]) + (f" and {len(unlisted) - 5} more" if len(unlisted) > 5
+                                           else "")
+        logger.warning("%s: %d trajectory file(s) have no row in %s and are not part of the set: "
+                       "%s. Add their rows to walkers.csv, or move the files out of the folder.",
+                       folder, len(unlisted), "walkers.csv", shown)
 
 
 def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
@@ -496,9 +609,15 @@ def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
                                              f"({wid}.csv or {wid}.csv.gz) in {folder}",
                                  line=offset + 2, column="walker_id")
         files[wid] = traj_path
+    _warn_unlisted(folder, files)
     if lazy:
         return WalkerSet.from_files(attributes, files, path=folder)
-    walkers = [read_trajectory(traj_path, wid) for wid, traj_path in files.items()]
+    walkers: list[Walker] = []
+    cache = True
+    for wid, traj_path in files.items():
+        walkers.append(read_trajectory(traj_path, wid, cache=cache))
+        if len(walkers) == 1:  # a set too large for the cache would find none of it there again
+            cache = len(files) * _array_bytes(walkers[0]) <= PARSED_CACHE_BYTES
     logger.info("Read %d walkers from %s", len(walkers), folder)
     return WalkerSet(attributes, walkers, path=folder)
 
