@@ -96,6 +96,10 @@ def headline(folder: Path) -> list[str]:
             lines.append(f"  {row['scale']:<16} ICC(2,k) = {float(row['icc2_k']):.2f} "
                          f"[{float(row['icc2_k_low']):.2f}, {float(row['icc2_k_high']):.2f}]"
                          f", Cronbach's α = {float(row['cronbach_alpha']):.2f}")
+    from stimuli.axes import read_axes
+
+    marks = {axis.name: axis.metrics.weakness_label()  # the table's mark: not significant, …
+             for axis in read_axes(folder / "analysis" / "axes.json").axes}
     lines.append("axes (leave-one-out prediction of each walker from the others):")
     for row in _rows(folder / "analysis" / "axis_metrics.csv"):
         if row["loo_accuracy"]:
@@ -105,7 +109,8 @@ def headline(folder: Path) -> list[str]:
         p = ""
         if row["permutation_p"]:
             p = f", permutation {row['permutation_p_text']}"  # as the table: p < 0.001
-        lines.append(f"  {row['axis']:<16} {loo}{p}")
+        mark = marks.get(row["axis"])
+        lines.append(f"  {row['axis']:<16} {loo}{p}" + (f"   {mark.upper()}" if mark else ""))
     return lines
 
 

@@ -469,7 +469,8 @@ def cmd_make_default(args: argparse.Namespace) -> int:
     n = 80 if args.walkers is None else args.walkers
     if not MIN_WALKERS <= n <= MAX_WALKERS:
         raise CommandError(f"--walkers {n}: the generator makes {MIN_WALKERS} to {MAX_WALKERS} "
-                           "walkers.")
+                           "walkers (fewer could not keep the planted attribute and trait effects "
+                           "apart).")
     population = make_population(seed=seed, n_female=(n + 1) // 2, n_male=n // 2)
     write_population(population, out)
     counts = population.walker_set.attributes["sex"].value_counts()

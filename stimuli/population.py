@@ -83,10 +83,12 @@ INDIVIDUAL_SPREAD = (0.9, 0.3)  # each walker's own deviation of the series' mea
 # relative to the spread between CMU walks (harmonics less: their phases stay as coherent as CMU's)
 PLACEMENT_MM = 3.0  # each walker's own offset of every virtual marker (marker placement)
 MAX_REDRAWS = 50
-MIN_WALKERS, MAX_WALKERS = 2, 10_000
-"""The sizes :func:`make_population` makes (10,000 walkers' files take about 4 GB). Below
+MIN_WALKERS, MAX_WALKERS = 24, 10_000
+"""The sizes ``make-default --walkers`` makes (10,000 walkers' files take about 4 GB). Below
 4 × (5 terms + 1) = 24 walkers their own deviations are not made uncorrelated with the attribute
-and trait terms (:func:`_decorrelate`)."""
+and trait terms (:func:`_decorrelate`), and the latent traits, residuals of two draws after the
+attributes, degenerate (at 5 walkers happy and nervous are one trait). :func:`make_population`
+itself makes sets from 2 walkers, for tests."""
 RANGE_MARGIN = 0.06  # a walker is checked before its recording noise: keep it this far inside
 DEFAULT_SET_DIR = data_dir() / "walkers" / "default"
 """A checkout's ``data/walkers/default``, else the user data folder (:mod:`stimuli.datadir`)."""
@@ -431,8 +433,7 @@ def make_population(seed: int = DEFAULT_SEED, *, n_female: int = 40, n_male: int
     -------
     Population
     """
-    check_number("n_female + n_male", n_female + n_male, low=MIN_WALKERS, high=MAX_WALKERS,
-                 integer=True)
+    check_number("n_female + n_male", n_female + n_male, low=2, high=MAX_WALKERS, integer=True)
     rng = np.random.default_rng([seed, 0])
     cmu = load_cmu_gait()
     calibration = {"calibration": {k: v - 1.0 for k, v in CALIBRATION.items()}}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,6 +38,9 @@ def test_demo_runs_the_whole_study(tmp_path, capsys, monkeypatch):
     assert "demo finished in" in printed
     assert "happy:sad        ICC(2,k) = " in printed and "sex              " in printed
     assert "classified correctly" in printed
+    # the closing block marks an axis without a signal as the table above it does
+    assert re.search(r"\n  age_years +r = [-+][\d.]+, permutation p = [\d.]+   NOT SIGNIFICANT\n",
+                     printed), printed[-1500:]
 
     sessions = sorted((out / "ratings").rglob("*_beh.csv"))
     assert len(sessions) == 18 and len(list((out / "ratings").rglob("*_beh.json"))) == 18

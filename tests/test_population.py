@@ -257,9 +257,10 @@ def test_make_default_command_errors(tmp_path, capsys):
     assert main(["make-default", "--bundled", "--walkers", "30"]) == 1
     assert ("--bundled writes the bundled set of 80 walkers with the default seed; give either "
             "--bundled or --out [--seed] [--walkers N].") in capsys.readouterr().err
-    for n in ("1", "10001"):
+    for n in ("2", "23", "10001"):
         assert main(["make-default", "--out", str(tmp_path / "n"), "--walkers", n]) == 1
-        assert f"--walkers {n}: the generator makes 2 to 10000 walkers." in capsys.readouterr().err
+        assert (f"--walkers {n}: the generator makes 24 to 10000 walkers (fewer could not keep "
+                "the planted attribute and trait effects apart).") in capsys.readouterr().err
     assert not (tmp_path / "n").exists()
 
 
@@ -272,6 +273,8 @@ def test_make_default_makes_a_set_of_any_size(tmp_path, capsys):
     assert walkers.ids == [f"d{k:03d}" for k in range(1, 32)]
     traits = pd.read_csv(tmp_path / "w31" / "latent_traits.csv")
     assert traits["walker_id"].tolist() == walkers.ids
+    assert abs(np.corrcoef(traits["happy"], traits["nervous"])[0, 1]) < 0.5  # two traits, not one
+    assert traits[["happy", "nervous"]].std(ddof=1).to_numpy() == pytest.approx([1, 1], abs=0.01)
 
 
 def test_gait_model_round_trip(rng):
