@@ -124,12 +124,21 @@ def _save(figure, path: Path) -> Path:
     return path
 
 
+MAX_SCORE_PANELS = 24
+"""Up to this many observers × scales, :func:`score_distributions` draws a panel each; beyond, one
+panel per scale with a row per observer (an online study's hundreds of observers)."""
+
+
 def score_distributions(data: RatingData, path: Path) -> Path:
-    """Counts of each score, per observer (panels, grouped by scale) and viewpoint (bars)."""
+    """Counts of each score, per observer (panels, grouped by scale) and viewpoint (bars); with
+    more than :data:`MAX_SCORE_PANELS` panels, each observer's shares of the scores as a row of a
+    heat map per scale."""
     used = data.trials[data.trials["included"]]
     panels = (used[["scale", "observer"]].drop_duplicates().sort_values(["scale", "observer"])
               .itertuples(index=False))
     panels = list(panels)
+    if len(panels) > MAX_SCORE_PANELS:
+        return _score_shares(used, data.n_buttons, path)
     views = sorted(used["viewpoint_deg"].unique())
     n_columns = min(len(panels), 4)
     n_rows = int(np.ceil(len(panels) / n_columns))
@@ -155,6 +164,42 @@ def score_distributions(data: RatingData, path: Path) -> Path:
         if i == 0:
             axes.legend(fontsize=7, title="viewpoint", title_fontsize=7)
     figure.suptitle("Oriented scores per observer (high = the scale's first pole)", fontsize=10)
+    return _save(figure, path)
+
+
+def _score_shares(used: pd.DataFrame, n_buttons: int, path: Path) -> Path:
+    """Per scale, one row per observer: the share of their trials (all viewpoints) at each
+    oriented score."""
+    scales = sorted(used["scale"].unique())
+    scores = np.arange(1, n_buttons + 1)
+    tallest = max(used.loc[used["scale"] == s, "observer"].nunique() for s in scales)
+    figure = _figure(3.4 * len(scales) + 0.8, min(2.0 + 0.06 * tallest, 14.0))
+    tables = {}
+    for scale in scales:
+        rows = used[used["scale"] == scale]
+        tables[scale] = pd.crosstab(rows["observer"], rows["score"]).reindex(
+            columns=scores.astype(float), fill_value=0)
+    shares = {scale: t.to_numpy(float) / t.to_numpy().sum(axis=1, keepdims=True)
+              for scale, t in tables.items()}
+    top = max(float(x.max()) for x in shares.values())  # one colour scale for every panel
+    image = None
+    for i, scale in enumerate(scales):
+        counts = tables[scale]
+        axes = figure.add_subplot(1, len(scales), i + 1)
+        image = axes.imshow(shares[scale], aspect="auto", cmap="viridis", vmin=0, vmax=top,
+                            interpolation="nearest")
+        first, second = scale.split(":")
+        axes.set_xticks(range(len(scores)), [f"{s}\n{second}" if s == 1 else
+                                             f"{s}\n{first}" if s == n_buttons else str(s)
+                                             for s in scores], fontsize=7)
+        step = max(1, len(counts) // 20)  # at most about 20 observer labels
+        axes.set_yticks(range(0, len(counts), step), counts.index[::step], fontsize=6)
+        axes.set_title(f"{scale}: {len(counts)} observers", fontsize=9)
+        if i == 0:
+            axes.set_ylabel("observer", fontsize=8)
+    figure.colorbar(image, ax=figure.axes, shrink=0.8, label="share of the observer's trials")
+    figure.suptitle("Oriented scores per observer (high = the scale's first pole), all viewpoints",
+                    fontsize=10)
     return _save(figure, path)
 
 

@@ -226,3 +226,25 @@ def test_sections_are_numbered_in_order_and_must_open_with_a_heading():
     with pytest.raises(ValueError, match=r"Report section 1 does not open with an <h2> heading: "
                                          r"'<p>no heading</p>'"):
         numbered(["<p>no heading</p>"])
+
+
+def test_many_observers_get_one_heat_map_row_each(tmp_path, small_set):
+    """26 observer panels (13 per scale) become a heat map per scale, an observer a row: a study
+    of hundreds of observers stays a figure one can open (120 observers took 61 s and
+    2560 × 14480 px as panels)."""
+    from analysis.ratings import read_ratings
+
+    rng = np.random.default_rng(3)
+    traits = {s: rng.normal(size=len(small_set)) for s in ("happy:sad", "nervous:relaxed")}
+    simulate_study(tmp_path / "r", small_set.ids, traits, observers_per_scale=13,
+                   viewpoints=(0,), seed=2)
+    data = read_ratings(tmp_path / "r", small_set.ids, include_simulated=True)
+    assert data.trials[["scale", "observer"]].drop_duplicates().shape[0] == 26
+    path = figures.score_distributions(data, tmp_path / "scores.png")
+    height, width = iio.imread(path).shape[:2]
+    # two heat maps (3.4 in each, a row of 0.06 in per observer), not 7 rows of 4 panels (17.2 in)
+    assert (width, height) == (round(7.6 * figures.DPI), round((2.0 + 0.06 * 13) * figures.DPI))
+    few = read_ratings(tmp_path / "r", small_set.ids, include_simulated=True)
+    few.trials = few.trials[few.trials["observer"].isin(["s01", "s02", "s03", "s04"])]
+    panels = iio.imread(figures.score_distributions(few, tmp_path / "few.png")).shape[:2]
+    assert panels == (round(2.8 * figures.DPI), round(12.8 * figures.DPI))  # a panel each
