@@ -311,7 +311,7 @@ def k_sensitivity(table: pd.DataFrame, path: Path) -> Path:
         axes.axvline(int(chosen_k.iloc[0]), color="0.5", lw=0.8, ls="--")
     axes.set_xlabel("eigenwalkers k (dashed: the analysis's k)")
     validation = table["validation"].iloc[0] if len(table) else "leave-one-out"
-    axes.set_ylabel(f"{validation}: r, or accuracy (two-class axes such as sex)")
+    axes.set_ylabel(f"{validation}: r,\nor accuracy (two-class axes such as sex)")
     axes.set_title(f"How the axes' {validation} figures depend on k", fontsize=10)
     axes.legend(fontsize=7)
     return _save(figure, path)
