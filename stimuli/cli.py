@@ -144,7 +144,7 @@ def _render_vector(args: argparse.Namespace) -> tuple[np.ndarray, str]:
     if args.direction != "filter":
         raise CommandError("--direction needs --axes AXES_JSON and --axis NAME.")
     if args.walkers:
-        walker_set = read_walker_set(args.walkers)
+        walker_set = read_walker_set(args.walkers, lazy=True)  # only the walker drawn is read
         walker_id = args.walker or walker_set.ids[0]
         try:
             walker = walker_set[walker_id]
@@ -233,7 +233,7 @@ def cmd_viewer(args: argparse.Namespace) -> int:
 
     out = check_output_file(args.out, inputs=(args.walkers, args.axes), overwrite=args.overwrite,
                             recognise=is_viewer_page, what="'eigenwalkers viewer'")
-    walker_set = read_walker_set(args.walkers)
+    walker_set = read_walker_set(args.walkers, lazy=True)  # read as they are fitted, in chunks
     components = args.components
     if args.axes:
         from .axes import read_axes
@@ -469,7 +469,8 @@ def cmd_make_default(args: argparse.Namespace) -> int:
     n = 80 if args.walkers is None else args.walkers
     if not MIN_WALKERS <= n <= MAX_WALKERS:
         raise CommandError(f"--walkers {n}: the generator makes {MIN_WALKERS} to {MAX_WALKERS} "
-                           "walkers.")
+                           "walkers (fewer could not keep the planted attribute and trait effects "
+                           "apart).")
     population = make_population(seed=seed, n_female=(n + 1) // 2, n_male=n // 2)
     write_population(population, out)
     counts = population.walker_set.attributes["sex"].value_counts()
