@@ -79,17 +79,20 @@ MORE_K_GAIN = 0.1
 the overfitting rule allows is noted: the chosen k may be too few for the set."""
 
 
-def more_components_notes(sensitivity, chosen_k: int, n_walkers: int,
-                          n_groups: int | None = None) -> list[str]:
+def more_components_notes(sensitivity, chosen_k: int, n_walkers, n_groups=None) -> list[str]:
     """One sentence per axis whose headline cross-validated figure in the k-sensitivity table
     (:func:`analysis.sensitivity.k_sensitivity`) rises by more than :data:`MORE_K_GAIN` at some
-    k > ``chosen_k`` that still passes the overfitting rule (:func:`largest_safe_k`): the default
-    15 eigenwalkers describe 80 walkers but may be too few for 800."""
-    safe = largest_safe_k(n_walkers, n_groups)
+    k > ``chosen_k`` that still passes the overfitting rule (:func:`largest_safe_k`) for the
+    walkers (and groups) that axis was fitted to: the default 15 eigenwalkers describe 80 walkers
+    but may be too few for 800. ``n_walkers`` and ``n_groups`` are numbers, or dicts of them by
+    axis name (an attribute known for some walkers only)."""
     notes = []
     if sensitivity is None or not len(sensitivity):
         return notes
     for axis, rows in sensitivity.groupby("axis", sort=False):
+        n = n_walkers[axis] if isinstance(n_walkers, dict) else n_walkers
+        g = n_groups[axis] if isinstance(n_groups, dict) else n_groups
+        safe = largest_safe_k(n, g)
         chosen = rows[rows["k"] == chosen_k]
         larger = rows[(rows["k"] > chosen_k) & (rows["k"] <= safe)].dropna(subset=["value"])
         if chosen.empty or larger.empty or not np.isfinite(chosen["value"].iloc[0]):

@@ -346,8 +346,11 @@ def run_analysis(ratings_dir: Path | str | None, walkers_dir: Path | str, *,
             warning = overfitting_warning(space.n_components_, n_axis, g_axis, groups)
             if warning:
                 per_axis.append(f"Axis {result.axis.name}, fitted to {n_axis} walkers: {warning}")
-    more_k = more_components_notes(analysis.sensitivity, space.n_components_, space.n_walkers_,
-                                   n_groups)
+    more_k = more_components_notes(  # each axis against its own walkers and groups
+        analysis.sensitivity, space.n_components_,
+        {r.axis.name: len(r.rows) for r in axes},
+        None if group_labels is None else
+        {r.axis.name: len({group_labels[i] for i in r.rows}) for r in axes})
     analysis.warnings = ([shared] if shared else []) + (
         [analysis.overfitting] if analysis.overfitting else []) + per_axis + more_k + [
         f"Possible confound: {c.text()}." for c in analysis.confounds]

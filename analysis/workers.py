@@ -78,9 +78,13 @@ class _Failure:
             same = False
         if same:
             self.pickled = plain
-        else:
-            buffer = io.BytesIO()
+            return
+        buffer = io.BytesIO()
+        try:
             _ErrorPickler(buffer).dump(error)
+        except Exception:  # noqa: BLE001 - an attribute that cannot pickle: keep type and text
+            self.pickled = pickle.dumps(RuntimeError(f"{type(error).__name__}: {error}"))
+        else:
             self.pickled = buffer.getvalue()
 
     def error(self) -> BaseException:

@@ -20,7 +20,7 @@ from .formats.labels import check_bids_label, parse_scales
 from .formats.schedule import ScheduleError, read_schedule, write_schedule
 from .observer import TraitError
 from .runner import RunError, observer_rows, run_observer
-from .schedule import MAX_OBSERVERS, balance_notes, balance_table, make_schedule
+from .schedule import MAX_OBSERVERS, balance_notes, balance_table, id_list, make_schedule
 from .settings import SettingsError, load_settings
 
 NO_DISPLAY_HINT = ("Run the command under a virtual display (xvfb-run -a eigenwalkers "
@@ -205,16 +205,30 @@ def _run_all_observers(args: argparse.Namespace, schedule, data_dir: Path, setti
         if not observers:
             raise CommandError(f"--session {args.session}: no observer of the schedule "
                                f"{args.schedule} has that session.")
+    from .datafile import DataFileError
+    from .lock import ObserverLockedError
+
     walker_set = read_walker_set(args.walkers)
-    started, done, stopped = time.monotonic(), 0, False
+    started, done, stopped, refused = time.monotonic(), 0, False, []
     for observer in observers:
-        results = run_observer(schedule, observer, walker_set, args.walkers, data_dir, settings,
-                               lambda: HeadlessDisplay(settings), simulate=True,
-                               session=args.session, report=print)
+        try:
+            results = run_observer(schedule, observer, walker_set, args.walkers, data_dir,
+                                   settings, lambda: HeadlessDisplay(settings), simulate=True,
+                                   session=args.session, report=print)
+        except (DataFileError, ObserverLockedError) as err:  # one observer's files: go on
+            print(f"error: observer {observer}: {err}", file=sys.stderr)
+            refused.append(observer)
+            continue
         done += sum(r.status == "complete" for r in results)
         stopped = stopped or any(r.status == "stopped" for r in results)
     print(f"{len(observers)} observer(s): {done} session(s) finished in this run"
           f"{', some stopped early' if stopped else ''} ({time.monotonic() - started:.1f} s)")
+    if refused:
+        print(f"error: {len(refused)} observer(s) not run to the end because of their files (the "
+              f"messages above): {id_list(refused)}; the others ran. Deal with those files as "
+              "the messages say, then run --all-observers again (finished sessions are "
+              "skipped).", file=sys.stderr)
+        return 1
     return 0
 
 

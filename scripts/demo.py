@@ -5,9 +5,8 @@ the simulated observer without a window → analysis (tables, axes, figures, rep
 
 Every step is one of the project's own commands, printed before it runs, so the demo doubles as a
 worked example. The commands run in this one process (``eigenwalkers.cli.main``, which the
-``eigenwalkers`` command calls), so the libraries are imported once rather than by eleven processes;
-the six observers' sessions run side by side in worker processes forked from it (one a core), their
-output printed in order.
+``eigenwalkers`` command calls), so the libraries are imported once rather than by many processes;
+the six observers' sessions are one ``run --all-observers`` command.
 Each run writes into a new folder ``demo-output/run-<date>-<time>/``; nothing of an earlier run is
 touched.
 """
@@ -15,9 +14,7 @@ touched.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
-import io
 import sys
 import time
 from pathlib import Path
@@ -45,42 +42,6 @@ def run(*args: str) -> None:
     status = eigenwalkers(list(args))
     sys.stdout.flush()
     _check(status)
-
-
-def run_side_by_side(commands: list[tuple[str, ...]]) -> None:
-    """Run independent ``eigenwalkers`` commands (the observers' sessions) in worker processes
-    forked from this one (:func:`analysis.workers.run_jobs`, one a core), and print what each
-    printed, whole and in order, as if they had run one after the other; stop the demo at the
-    first that fails."""
-    from analysis.workers import run_jobs
-    from eigenwalkers.cli import main as eigenwalkers
-
-    def job(args: tuple[str, ...]):
-        def command() -> tuple[int, str, str]:
-            out, err = io.StringIO(), io.StringIO()
-            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-                print(_echo(args))
-                try:
-                    status = eigenwalkers(list(args))
-                except SystemExit as stop:  # argparse's refusals: their message is in err
-                    status = stop.code if isinstance(stop.code, int) else 1
-            return status, out.getvalue(), err.getvalue()
-        return command
-
-    done: dict[int, tuple[int, str, str]] = {}
-    shown = 0
-
-    def show(index: int, result: tuple[int, str, str]) -> None:
-        nonlocal shown
-        done[index] = result
-        while shown in done:
-            status, out, err = done.pop(shown)
-            print(out, end="", flush=True)
-            print(err, end="", file=sys.stderr, flush=True)
-            _check(status)
-            shown += 1
-
-    run_jobs([job(args) for args in commands], on_done=show)
 
 
 def _rows(path: Path) -> list[dict]:
@@ -138,9 +99,8 @@ def main(argv: list[str] | None = None) -> None:
     run("schedule", "--observers", str(args.observers), "--scales", SCALES,
         "--seed", "1", "--counterbalance-labels", "--out", str(folder / "schedule.csv"))
     observers = sorted({row["observer"] for row in _rows(folder / "schedule.csv")})
-    run_side_by_side([("run", "--schedule", str(folder / "schedule.csv"), "--observer", observer,
-                       "--walkers", str(walkers), "--data-dir", str(folder / "ratings"),
-                       "--simulate", "--no-window") for observer in observers])
+    run("run", "--schedule", str(folder / "schedule.csv"), "--all-observers", "--walkers",
+        str(walkers), "--data-dir", str(folder / "ratings"), "--simulate", "--no-window")
     analysis = ["analyse", "--ratings", str(folder / "ratings"), "--walkers",
                 str(walkers), "--out", str(folder / "analysis"), "--include-simulated",
                 "--permutations", str(args.permutations)]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import time
 
 import pytest
@@ -67,6 +68,22 @@ def test_a_workers_error_is_raised_here_as_it_was(tmp_path):
     assert not multiprocessing.active_children()  # no worker left running or writing
     with pytest.raises(KeyError, match="'missing'"):  # a built-in error, pickled plainly
         run_jobs([lambda: {}["missing"], lambda: 1], workers=2)
+
+
+class _Holding(Exception):
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.lock = threading.Lock()  # cannot be pickled, in any way
+
+
+@needs_fork
+def test_an_error_that_cannot_be_pickled_keeps_its_type_and_message():
+    def hold():
+        raise _Holding("the lock is held")
+
+    with pytest.raises(RuntimeError, match=r"^_Holding: the lock is held$") as caught:
+        run_jobs([hold, lambda: 1], workers=2)
+    assert "in hold" in str(caught.value.__cause__)
 
 
 def test_an_error_in_process_is_the_jobs_own():

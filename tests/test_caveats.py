@@ -272,6 +272,14 @@ def test_a_figure_that_rises_past_the_chosen_k_is_noted():
         "this set. See the k-sensitivity figure; a k picked from that curve makes its figure "
         "optimistic, so fix k on other grounds (e.g. --components 0.9 for 90% of the variance) "
         "or confirm it on new walkers."]
+    # per axis: nervous rated for all 800, an attribute known for 36 walkers only (k ≤ 12)
+    both = pd.concat([_sensitivity("nervous", "r", rising),
+                      _sensitivity("age", "r", {15: -0.12, 16: 0.14})])
+    assert [n.split(":")[0] for n in more_components_notes(
+        both, 15, {"nervous": 800, "age": 36})] == ["Axis nervous"]
+    # groups too: 10 subjects allow k ≤ 8 for nervous; 300 leave age's k ≤ 266 as without them
+    assert more_components_notes(both, 15, 800, n_groups={"nervous": 10, "age": 300}) == \
+        more_components_notes(both.query("axis == 'age'"), 15, 800)
     assert more_components_notes(pd.DataFrame(), 15, 800) == []
     assert more_components_notes(_sensitivity("x", "r", {15: float("nan"), 20: 0.9}), 15,
                                  800) == []

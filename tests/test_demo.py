@@ -63,28 +63,3 @@ def test_demo_runs_the_whole_study(tmp_path, capsys, monkeypatch):
     assert again.returncode != 0 and "exists; the demo writes each run into a new folder" in (
         again.stderr)
     assert sorted((out / "ratings").rglob("*_beh.csv")) == sessions
-
-
-def test_commands_side_by_side_print_in_order_and_stop_at_a_failure(tmp_path, capsys):
-    """The observers' commands run in worker processes; their output comes whole and in order,
-    and a failing command stops the demo with its status, after its own error message."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import demo
-    finally:
-        sys.path.remove(str(ROOT / "scripts"))
-
-    def schedule(observers: str, name: str) -> tuple[str, ...]:
-        return ("schedule", "--observers", observers, "--scales", "happy:sad", "--seed", "1",
-                "--out", str(tmp_path / name))
-
-    demo.run_side_by_side([schedule("2", "a.csv"), schedule("3", "b.csv")])
-    printed = capsys.readouterr().out
-    assert printed.index("a.csv") < printed.index("wrote") < printed.index("b.csv")
-    assert printed.count("\n$ eigenwalkers schedule --observers") == 2
-    with pytest.raises(SystemExit, match=r"^demo: the command above failed with exit status 2$"):
-        demo.run_side_by_side([schedule("2", "c.csv"), schedule("0", "d.csv"),
-                               schedule("2", "e.csv")])
-    captured = capsys.readouterr()
-    assert "c.csv" in captured.out and "d.csv" in captured.out and "e.csv" not in captured.out
-    assert "--observers" in captured.err and "0" in captured.err

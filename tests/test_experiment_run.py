@@ -550,3 +550,21 @@ def test_all_observers_needs_the_simulated_observer_without_a_window(study, tmp_
     assert main([*common, "--all-observers", "--simulate", "--no-window", "--session", "9"]) == 1
     assert "--session 9: no observer of the schedule" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
+
+
+def test_all_observers_goes_on_past_one_observers_torn_file(study, tmp_path, capsys):
+    """A torn file of observer 01 does not keep observer 02 from running; the run names 01 and
+    ends with status 1."""
+    walkers, schedule = study
+    common = ["run", "--schedule", str(schedule), "--walkers", str(walkers), "--data-dir",
+              str(tmp_path), "--simulate", "--no-window"]
+    csv_path = _partial_session(study, tmp_path)
+    with open(csv_path, "a") as handle:
+        handle.write("01,happy:sad,1")
+    assert main([*common, "--all-observers"]) == 1
+    captured = capsys.readouterr()
+    assert f"error: observer 01: {csv_path}, line 6: the last line is incomplete" in captured.err
+    assert ("error: 1 observer(s) not run to the end because of their files (the messages "
+            "above): 01; the others ran.") in captured.err
+    assert "2 observer(s): 3 session(s) finished in this run" in captured.out
+    assert len(_files(tmp_path, "02")) == 3
