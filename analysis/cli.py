@@ -31,6 +31,7 @@ from .predict import check_out_file, check_same_space, predict_walkers, read_mod
 from .progress import progress_lines
 from .ratings import DROPPED_FRAMES, UNBALANCED, RatingsError
 from .report import count
+from .workers import WorkerDied
 
 logger = logging.getLogger("analysis")
 
@@ -324,4 +325,4 @@ def main(argv: list[str] | None = None, *, prog: str = "python -m analysis") -> 
     args = build_parser(prog).parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # as typed, for the report
     setup_logging(args.verbose)
-    return run_command(args, (RatingsError, WalkerSetError, TypeError))
+    return run_command(args, (RatingsError, WalkerSetError, TypeError, WorkerDied))

@@ -24,6 +24,7 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 logger = logging.getLogger(__name__)
@@ -91,6 +92,11 @@ class _Failure:
         return pickle.loads(self.pickled)
 
 
+class WorkerDied(RuntimeError):
+    """A worker process ended before it finished its job: killed by a signal (by hand, or by the
+    kernel when memory ran out), so no error of the job's own could be sent back."""
+
+
 class WorkerTraceback(Exception):
     """Where a job's error was raised in its worker process: the ``__cause__`` of the error that
     :func:`run_jobs` raises (as :mod:`concurrent.futures` does), so a traceback shows it."""
@@ -150,6 +156,8 @@ def run_jobs(jobs: Sequence[Callable[[], Any]], *, workers: int | None = None,
     BaseException
         The first error of a job to fail, as the job raised it (its ``__cause__`` a
         :class:`WorkerTraceback`, from a worker).
+    WorkerDied
+        A worker process was killed before it finished its job.
     """
     workers = default_workers() if workers is None else workers
     results: list[Any] = [None] * len(jobs)
@@ -162,10 +170,19 @@ def run_jobs(jobs: Sequence[Callable[[], Any]], *, workers: int | None = None,
     pool = ProcessPoolExecutor(min(workers, len(jobs)), initializer=_install,
                                initargs=(jobs, os.getpid()),
                                mp_context=multiprocessing.get_context("fork"))
+    finished = 0
     try:
         futures = {pool.submit(_run, index): index for index in range(len(jobs))}
         for future in as_completed(futures):
-            done, value = future.result()
+            try:
+                done, value = future.result()
+            except BrokenProcessPool as error:
+                raise WorkerDied(
+                    f"a worker process ended before it finished its job (after {finished} of "
+                    f"{len(jobs)} jobs): it was killed by a signal, from another process or by "
+                    "the system when memory ran out"
+                ) from error
+            finished += 1
             if not done:
                 raise value.error() from WorkerTraceback(value.traceback)
             results[futures[future]] = value

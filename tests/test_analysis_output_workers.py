@@ -60,3 +60,33 @@ def test_a_figures_error_is_raised_and_nothing_written(analysis, tmp_path, monke
     assert caught.value.parameter == "panel_px"
     assert (caught.value.__cause__ is not None) == (workers > 1 and can_fork())
     assert list(tmp_path.iterdir()) == []  # neither the output nor its hidden partial folder
+
+
+@pytest.mark.skipif(not can_fork(), reason="worker processes are forked on Linux only")
+def test_a_killed_figure_worker_is_an_error_line_and_nothing_is_written(
+        analysis, small_set_dir, tmp_path, monkeypatch, capsys):
+    """analysis run whose figure worker is killed (SIGKILL, as the out-of-memory killer does):
+    'error: …' and status 1, not a traceback, and no output folder or hidden partial one."""
+    import os
+    import signal
+
+    from analysis.cli import main
+
+    parent = os.getpid()
+
+    def killed(result, path):
+        if os.getpid() != parent:  # never this test's own process
+            os.kill(os.getpid(), signal.SIGKILL)
+        raise AssertionError("drawn in the test's process")
+
+    monkeypatch.setattr(fig, "axis_loadings", killed)  # inherited by the forked workers
+    monkeypatch.setattr("analysis.workers.default_workers", lambda: 2)
+    ratings = analysis.ratings.folder
+    status = main(["run", "--ratings", str(ratings), "--walkers", str(small_set_dir),
+                   "--out", str(tmp_path / "out"), "--components", "3", "--permutations", "0",
+                   "--no-animations"])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert "error: a worker process ended before it finished its job (after " in err
+    assert "it was killed by a signal" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []

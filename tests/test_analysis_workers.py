@@ -12,6 +12,7 @@ import pytest
 
 from analysis.workers import (
     MAX_WORKERS,
+    WorkerDied,
     WorkerTraceback,
     can_fork,
     default_workers,
@@ -92,6 +93,25 @@ def test_an_error_in_process_is_the_jobs_own():
     assert caught.value.__cause__ is None
 
 
+@needs_fork
+def test_a_killed_worker_is_said_in_one_line():
+    """A worker killed from outside (here by itself) sends back no error of its own: the caller
+    is told what happened, not handed concurrent.futures' BrokenProcessPool."""
+    import signal
+
+    parent = os.getpid()
+
+    def killed():
+        if os.getpid() != parent:  # never this test's own process
+            os.kill(os.getpid(), signal.SIGKILL)
+        raise AssertionError("ran in the test's process")
+
+    with pytest.raises(WorkerDied, match=r"^a worker process ended before it finished its job "
+                                         r"\(after 0 of 2 jobs\): it was killed by a signal"):
+        run_jobs([killed, lambda: time.sleep(0.3)], workers=2)
+    assert not multiprocessing.active_children()
+
+
 def _alive(pid: int) -> bool:
     """Running, and not a zombie waiting for its new parent to reap it."""
     try:
@@ -125,9 +145,11 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     parent = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path)])
     try:
         deadline = time.monotonic() + 60
-        while len(list(tmp_path.glob("pid-*"))) < 2 and time.monotonic() < deadline:
+        # A pid file may be seen before its number is written: wait for both numbers.
+        while (len([p for p in tmp_path.glob("pid-*") if p.read_text().strip()]) < 2
+               and time.monotonic() < deadline):
             time.sleep(0.1)
-        pids = [int(p.read_text()) for p in tmp_path.glob("pid-*")]
+        pids = [int(p.read_text()) for p in tmp_path.glob("pid-*") if p.read_text().strip()]
         assert len(pids) == 2 and all(_alive(pid) for pid in pids)
     finally:
         parent.send_signal(signal.SIGKILL)
