@@ -366,7 +366,8 @@ PARSED_CACHE_BYTES = 256 * 2**20
 many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap.
 The least recently used go first; :func:`read_walker_set` keeps no more than the first walker of
 a set that would not fit (reading it again would find none of the others: each would have pushed
-out an earlier one), which saves hashing and copying them."""
+out an earlier one), which saves hashing and copying them, and stops adding a set's walkers once
+they fill the cache."""
 
 
 def _content_key(raw: bytes) -> bytes:
@@ -613,11 +614,14 @@ def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
     if lazy:
         return WalkerSet.from_files(attributes, files, path=folder)
     walkers: list[Walker] = []
-    cache = True
+    cache, read = True, 0
     for wid, traj_path in files.items():
         walkers.append(read_trajectory(traj_path, wid, cache=cache))
-        if len(walkers) == 1:  # a set too large for the cache would find none of it there again
-            cache = len(files) * _array_bytes(walkers[0]) <= PARSED_CACHE_BYTES
+        read += _array_bytes(walkers[-1])
+        # A set too large for the cache would find none of it there again: judged first by the
+        # first walker's size, then by what was read, should the later walkers be longer.
+        cache = cache and read <= PARSED_CACHE_BYTES and (
+            len(walkers) > 1 or len(files) * read <= PARSED_CACHE_BYTES)
     logger.info("Read %d walkers from %s", len(walkers), folder)
     return WalkerSet(attributes, walkers, path=folder)
 

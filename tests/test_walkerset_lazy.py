@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stimuli.walkerset import WalkerSet, WalkerSetError, read_walker_set, write_walker_set
+from stimuli.walkerset import (
+    Walker,
+    WalkerSet,
+    WalkerSetError,
+    read_walker_set,
+    write_walker_set,
+)
 
 
 def test_a_lazy_set_holds_the_same_walkers(tmp_path, small_set):
@@ -79,3 +85,32 @@ def test_a_set_too_large_for_the_cache_keeps_only_its_first_walker_there(tmp_pat
     assert len(walkerset._PARSED) == 8
     for a, b in zip(first, again):
         np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_a_set_whose_first_walker_is_short_stops_filling_the_cache_once_full(tmp_path, small_set,
+                                                                            monkeypatch):
+    """The first walker says 8 would fit, but the later ones are four times longer: the set's
+    walkers go into the cache until they fill it, and the rest are neither hashed nor kept."""
+    import stimuli.walkerset as walkerset
+
+    walkers = list(small_set)
+    short = Walker(walkers[0].walker_id, walkers[0].time_s[:100], walkers[0].positions[:100])
+    longer = [Walker(w.walker_id, np.concatenate([w.time_s + k * 100.0 for k in range(4)]),
+                     np.concatenate([w.positions] * 4)) for w in walkers[1:]]
+    folder = write_walker_set(WalkerSet(small_set.attributes, [short, *longer]), tmp_path / "set")
+    monkeypatch.setattr(walkerset, "_PARSED", type(walkerset._PARSED)())
+    monkeypatch.setattr(walkerset, "_PARSED_SIZE", [0])
+    sizes = [walkerset._array_bytes(w) for w in [short, *longer]]
+    limit = sizes[0] + sizes[1] + sizes[2] + sizes[3] // 2  # 8 short ones would fit; 3 fit
+    assert 8 * sizes[0] <= limit
+    monkeypatch.setattr(walkerset, "PARSED_CACHE_BYTES", limit)
+    read = read_walker_set(folder)
+    # The fourth walker filled the cache, pushing out the first two; the four after it were
+    # left out (without the check, each would have pushed out one before it).
+    kept = [positions for _, positions in walkerset._PARSED.values()]
+    assert len(kept) == 2 and walkerset._PARSED_SIZE[0] <= limit
+    as_read = list(read)  # the file's rounded values
+    np.testing.assert_array_equal(kept[0], as_read[2].positions)
+    np.testing.assert_array_equal(kept[1], as_read[3].positions)
+    for a, b in zip(as_read, [short, *longer]):
+        np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=5e-4)
