@@ -47,7 +47,7 @@ from pathlib import Path
 from stimuli import __version__
 from stimuli.checks import FileFormatError
 from stimuli.files import read_text
-from stimuli.outputs import write_folder
+from stimuli.outputs import check_not_an_input, write_folder
 from stimuli.walkerset import WalkerSet
 
 from .formats import (
@@ -292,11 +292,14 @@ def export_bids(data_dir: Path | str, out: Path | str, *, name: str | None = Non
     BidsExportError
         A session file whose name, header or rows are not a session file's (file and line named).
     ValueError, FileExistsError
-        No session files, or an output folder that is not new or empty or overlaps ``data_dir``.
+        No session files, or an output folder that is not new or empty or overlaps ``data_dir``
+        or the walker set.
     """
     target = check_bids_out(out, data_dir)
     paths = find_sessions(data_dir)
     walker_set = choose_walker_set(paths, walkers)
+    check_not_an_input(out, (walkers, None if walker_set is None else walker_set.path),
+                       flag="--out", folder=True)
     exported, participants = [], {}
 
     def write(partial: Path) -> None:

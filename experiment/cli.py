@@ -285,6 +285,8 @@ def cmd_export_online(args: argparse.Namespace) -> int:
     from .online.participants import ParticipantMapError, read_participant_map
     from .online.study import build_study, check_completion_url
 
+    check_not_an_input(args.out, (args.schedule, args.walkers, args.settings, args.participants),
+                       folder=True)
     settings = load_settings(args.settings)
     schedule = read_schedule(args.schedule)
     walker_set = read_walker_set(args.walkers)

@@ -245,7 +245,7 @@ def run_observer(schedule: Sequence[ScheduleRow], observer: str, walker_set: Wal
     Parameters
     ----------
     schedule : sequence of ScheduleRow
-        The whole schedule (:func:`experiment.schedule.read_schedule`).
+        The whole schedule (:func:`experiment.formats.schedule.read_schedule`).
     observer : str
         Observer id.
     walker_set : WalkerSet

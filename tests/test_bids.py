@@ -246,6 +246,8 @@ def test_refusals_name_the_problem(study, tmp_path, capsys):
         ([str(data), "--out", str(tmp_path / "full")], "is not empty; the BIDS dataset is "
                                                         "written into a new or empty folder"),
         ([str(data), "--out", str(data / "bids")], "the BIDS folder must lie outside DATA_DIR"),
+        ([str(data), "--out", str(study / "walkers" / "bids")],  # the set the sidecars record
+         f"--out {study / 'walkers' / 'bids'} lies inside the input folder {study / 'walkers'}"),
         ([str(bad), "--out", str(tmp_path / "o3")],
          f"{first}, line 1: the header is not a session file's (it must start with observer, "
          "scale, session, …)"),

@@ -424,6 +424,9 @@ CASES = [
          ["data/bids: the BIDS folder must lie outside DATA_DIR"]),
     Case("bids-out-not-empty", ["experiment", "export-bids", "data", "--out", "analysis"],
          ["--out {ws}/analysis is not empty"]),
+    Case("bids-out-inside-the-given-walker-set", ["experiment", "export-bids", "data", "--out",
+                                                  "set/bids", "--walkers", "set"],
+         ["--out set/bids lies inside the input folder set"]),
 
     # --- experiment run
     Case("run-unknown-observer", RUN, ["--observer 03", "schedule.csv"]),
@@ -474,6 +477,10 @@ CASES = [
     # --- the online study
     Case("export-online-out-not-empty", [*EXPORT_ONLINE[:-1], "data"],
          ["--out: data exists and is not an empty folder"]),
+    Case("export-online-out-inside-the-walker-set", [*EXPORT_ONLINE[:-1], "set/web"],
+         ["--out set/web lies inside the input folder set"]),
+    Case("export-online-out-holds-the-schedule", [*EXPORT_ONLINE[:-1], "."],
+         ["--out . holds the input schedule.csv"]),
     Case("export-online-schedule-bad-viewpoint", EXPORT_ONLINE,
          ["--schedule schedule.csv", "the viewpoint 45°"],
          set_cell("schedule.csv", 2, "viewpoint_deg", "45")),

@@ -114,7 +114,7 @@ def build_study(schedule: Sequence[ScheduleRow], walker_set: WalkerSet, set_dir:
     Parameters
     ----------
     schedule : sequence of ScheduleRow
-        The whole schedule (:func:`experiment.schedule.read_schedule`).
+        The whole schedule (:func:`experiment.formats.schedule.read_schedule`).
     walker_set : WalkerSet
     set_dir : path-like
         The walker set's folder (checksums, ``latent_traits.csv`` for the simulated observer).
