@@ -677,6 +677,36 @@ def test_import_with_other_settings_is_refused(study, tmp_path, capsys):
         capsys.readouterr().err
 
 
+def test_results_of_an_export_by_another_version_name_both_versions(study, tmp_path, capsys,
+                                                                     monkeypatch):
+    """An upgrade between export and import: the refusal says so first, not that the inputs are
+    wrong, and whether they are the study's with the export's version."""
+    monkeypatch.setattr("experiment.online.study.__version__", "0.0.9")  # the export's version
+    old = build_study(read_schedule(study["schedule"]), read_walker_set(study["walkers"]),
+                      study["walkers"], load_settings(study["settings"]))
+    monkeypatch.undo()
+    results = _write_lines(tmp_path / "r.txt", _fake_results({**study, "document": old}))
+    this = study["document"]["software_version"]
+    first = (f"{results}, line 1, column 'study_id': the record comes from the online study "
+             f"'{old['study_id']}', exported with eigenwalkers 0.0.9, and this is eigenwalkers "
+             f"{this}: results are imported with the version that exported the study (its id "
+             "includes the version, as another version may plan the sessions or fill in the "
+             "settings otherwise). Install eigenwalkers 0.0.9 (its wheel or a checkout of it, in "
+             "a venv of its own) and import with it")
+    assert _import(study, [results], tmp_path / "data") == 1
+    err = capsys.readouterr().err
+    assert (f"{first}; --schedule, --walkers and --settings are the study's (with version 0.0.9 "
+            "they give its id)") in err
+    assert experiment_main(["import-online", str(results), "--schedule", str(study["schedule"]),
+                            "--walkers", str(study["walkers"]), "--data-dir",
+                            str(tmp_path / "data")]) == 1  # and the default settings
+    err = capsys.readouterr().err
+    assert (f"{first}, with the schedule, walker set and settings the study was exported "
+            "with") in err
+    assert "--settings give the study" not in err
+    assert not (tmp_path / "data").exists()
+
+
 def test_study_document_is_the_same_for_the_same_inputs(study):
     walker_set = read_walker_set(study["walkers"])
     settings = load_settings(study["settings"])

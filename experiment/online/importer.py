@@ -4,7 +4,9 @@ For every (observer, session) in the results:
 
 1. Every record must belong to the study that ``--schedule``, ``--walkers`` and ``--settings`` give
    (its ``study_id``, :func:`experiment.online.study.compute_study_id`): the same schedule rows and
-   seeds, walker set checksums, settings and software version as the export.
+   seeds, walker set checksums, settings and software version as the export. A record of a study
+   exported with another version is refused naming both versions first (install the export's and
+   import with it), and saying whether the inputs give the study with that version's number.
 2. The session must be a row of the schedule, and every trial must be the plan's
    (:func:`experiment.plan.plan_session`: the same walker and start phase at the same trial number,
    which the seed fixes). The same trial sent twice (JATOS and a download) is taken once; two
@@ -42,8 +44,10 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
+from stimuli import __version__
 from stimuli.walkerset import WalkerSet
 
 from ..datafile import (
@@ -134,15 +138,34 @@ def _typed(record: dict) -> dict:
     return out
 
 
-def _check_record(record: dict, study_id: str, n_buttons: int) -> None:
+def _other_study(record: dict, study_id: str, study_id_of: Callable[[str], str]) -> str:
+    """Why a record of another study is refused: first the version, when another exported it.
+
+    ``study_id_of(version)`` is the id the inputs give with that version's number.
+    """
+    found, version = record.get("study_id"), record.get("software_version")
+    if version is None or str(version) == __version__:
+        return (f"the record belongs to the online study {found!r}, but --schedule, --walkers and "
+                f"--settings give the study {study_id!r}; give the schedule, walker set and "
+                "settings the study was exported with")
+    inputs = (f"; --schedule, --walkers and --settings are the study's (with version {version} "
+              "they give its id)" if study_id_of(str(version)) == found else
+              ", with the schedule, walker set and settings the study was exported with")
+    return (f"the record comes from the online study {found!r}, exported with eigenwalkers "
+            f"{version}, and this is eigenwalkers {__version__}: results are imported with the "
+            "version that exported the study (its id includes the version, as another version may "
+            "plan the sessions or fill in the settings otherwise). Install eigenwalkers "
+            f"{version} (its wheel or a checkout of it, in a venv of its own) and import with "
+            f"it{inputs}")
+
+
+def _check_record(record: dict, study_id: str, n_buttons: int,
+                  study_id_of: Callable[[str], str]) -> None:
     kind = record.get("type")
     if kind not in ("sitting", "trial"):
         _fail(record, "type", f"{kind!r} is not a record type ('sitting' or 'trial')")
     if record.get("study_id") != study_id:
-        _fail(record, "study_id",
-              f"the record belongs to the online study {record.get('study_id')!r}, but "
-              f"--schedule, --walkers and --settings give the study {study_id!r}; give the "
-              "schedule, walker set and settings the study was exported with")
+        _fail(record, "study_id", _other_study(record, study_id, study_id_of))
     for key in TRIAL_REQUIRED if kind == "trial" else SITTING_REQUIRED:
         if record.get(key) is None:
             _fail(record, key, f"a {kind} record needs a value here")
@@ -278,6 +301,7 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
     """
     checksums = walker_set_checksums(walker_set, set_dir)
     study_id = compute_study_id(schedule, settings, checksums)
+    study_id_of = partial(compute_study_id, schedule, settings, checksums)  # with another version
     n_buttons = settings.buttons.n_buttons
     sessions: dict[tuple[str, int], _Session] = {}
     participants: dict[str, dict[str, Path | str]] = {}  # observer: Prolific ID -> first file
@@ -285,7 +309,7 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
     for path in results:
         for raw in read_results(path):
             record = _typed(raw)
-            _check_record(record, study_id, n_buttons)
+            _check_record(record, study_id, n_buttons, study_id_of)
             n_records += 1
             key = (str(record["observer"]), record["session"])
             if key not in sessions:

@@ -15,11 +15,13 @@ Everything the browser shows follows from the same inputs as ``python -m experim
   it needs.
 
 ``study_id`` is a SHA-256 over the schedule, the settings, the walkers' motion (their ids and
-trajectories, ``trajectories_sha256``) and the software version. It leaves out the vectors, whose
-last digits can differ between machines' linear algebra, and the attribute table ``walkers.csv``,
-so that attributes added after the study keep its results importable. ``import-online`` recomputes
-it from the same ``--schedule``, ``--walkers`` and ``--settings`` and refuses results of another
-study.
+trajectories, ``trajectories_sha256``) and the software version. The version is in it because
+the import checks the results against the plans and settings as this install makes them, and
+another version may plan, fill in the settings or draw otherwise; results of a study exported with
+another version are refused naming both versions. It leaves out the vectors, whose last digits can
+differ between machines' linear algebra, and the attribute table ``walkers.csv``, so that
+attributes added after the study keep its results importable. ``import-online`` recomputes it from
+the same ``--schedule``, ``--walkers`` and ``--settings`` and refuses results of another study.
 """
 
 from __future__ import annotations
@@ -61,11 +63,23 @@ def walker_set_checksums(walker_set: WalkerSet, set_dir: Path | str) -> dict:
     return {"name": set_name(set_dir), **{k: v for k, v in facts.items() if k != "path"}}
 
 
-def compute_study_id(schedule: Sequence[ScheduleRow], settings: Settings, walker_set: dict) -> str:
-    """The study's fingerprint (see the module docstring), 16 hex digits."""
+def compute_study_id(schedule: Sequence[ScheduleRow], settings: Settings, walker_set: dict,
+                     software_version: str | None = None) -> str:
+    """The study's fingerprint (see the module docstring), 16 hex digits.
+
+    Parameters
+    ----------
+    schedule : sequence of ScheduleRow
+    settings : Settings
+    walker_set : dict
+        :func:`walker_set_checksums`.
+    software_version : str, optional
+        The eigenwalkers version the study is exported with; this install's by default (the
+        import gives a record's, to tell whether only the version differs).
+    """
     basis = {"schedule": [r.to_dict() for r in schedule], "settings": settings.as_dict(),
              "walkers": [walker_set["n_walkers"], walker_set["trajectories_sha256"]],
-             "software_version": __version__}
+             "software_version": __version__ if software_version is None else software_version}
     text = json.dumps(basis, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
