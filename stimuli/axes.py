@@ -29,7 +29,7 @@ that a reader can synthesise walkers without the walker set::
                "factors": [n]}]},
      "axes": [{"name", "kind", "target", "unit", "coefficients", "intercept", "direction", "sd",
                "metrics", "description"[, "prediction"][, "pattern": {"coefficients",
-               "direction", "sd", "cosine", "description"}]}, ...]
+               "direction", "sd", "cosine", "description"}][, "alpha_unit"]}, ...]
      [, "population": {"space_checksum": "...", ...}, "linearisation": {...}]}
 
 A file whose space normalises size (``python -m stimuli fit --normalise-size``) has version 2, so
@@ -38,6 +38,11 @@ version 1 (its other additions, such as the patterns, can be ignored by older re
 
 :func:`read_axes` checks all of it (shapes, finite numbers, unit and orthonormal vectors, the space's
 checksum, each direction against its coefficients) and names the entry at fault.
+
+An axis's optional ``alpha_unit`` says what one step of α is when it is not one population SD
+(:data:`ALPHA_UNIT`): BMWalker.js's axes (``import bmwalker``) count ``"BMWalker.js units"``, the
+lab's attribute values. A description written by ``analysis run`` holds ``training_range``, the
+lowest and highest α of the training walkers along that direction (:meth:`Axis.training_range`).
 
 Each axis's ``metrics`` are an :class:`stimuli.records.AxisMetrics`. Three optional entries, added
 by ``analysis run`` for reading attributes off new walkers (``python -m analysis predict``), are
@@ -81,6 +86,8 @@ AXIS_FIELDS = ("name", "kind", "target", "unit", "coefficients", "intercept", "d
                "metrics", "description")
 OPTIONAL_AXIS_FIELDS = ("prediction", "pattern")
 OPTIONAL_DOCUMENT_FIELDS = ("population", "linearisation")
+ALPHA_UNIT = "population SD"
+"""What one step of α counts on an axis that does not say otherwise (its ``alpha_unit``)."""
 TOLERANCE = 1e-6
 """Allowed error of unit lengths, orthonormality and direction-versus-coefficients on reading."""
 
@@ -150,6 +157,10 @@ class Axis:
         None when the file has none.
     pattern : AxisPattern or None
         The axis's pattern; None in files written before patterns were stored.
+    alpha_unit : str
+        What one step of α is: :data:`ALPHA_UNIT` (``sd`` is one population SD), or e.g.
+        ``"BMWalker.js units"`` for the lab's published axes, whose ``sd`` is the length of the
+        lab's axis vector.
     """
 
     name: str
@@ -164,6 +175,27 @@ class Axis:
     description: dict = field(default_factory=dict)
     prediction: PredictionEntry | None = None
     pattern: AxisPattern | None = None
+    alpha_unit: str = ALPHA_UNIT
+
+    @property
+    def alpha_word(self) -> str:
+        """α's unit after a number: ``SD`` for population SDs (``+3 SD``), else ``alpha_unit``."""
+        return "SD" if self.alpha_unit == ALPHA_UNIT else self.alpha_unit
+
+    def training_range(self, direction: str = "filter") -> tuple[float, float] | None:
+        """The lowest and highest α of the walkers the axis was fitted to along ``direction``
+        ('filter' or 'pattern'), as its description records them (``analysis run``); None when it
+        records none (imported axes such as BMWalker.js's, older files)."""
+        check_option("direction", direction, DIRECTIONS)
+        if direction == "filter":
+            description = self.description
+        else:
+            description = self.pattern.description if self.pattern is not None else {}
+        span = description.get("training_range")
+        if not (isinstance(span, list) and len(span) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in span)):
+            return None
+        return float(span[0]), float(span[1])
 
     def along(self, direction: str = "filter") -> tuple[np.ndarray, float]:
         """The unit direction and the population SD of ``direction`` ('filter' or 'pattern').
@@ -199,6 +231,8 @@ class Axis:
             out["prediction"] = self.prediction.to_dict()
         if self.pattern is not None:
             out["pattern"] = self.pattern.to_dict()
+        if self.alpha_unit != ALPHA_UNIT:
+            out["alpha_unit"] = self.alpha_unit
         return out
 
 
@@ -375,6 +409,10 @@ def _read_axis(entry: Any, i: int, path: Path, components: np.ndarray) -> Axis:
     for key in ("metrics", "description", *OPTIONAL_AXIS_FIELDS):
         if not isinstance(entry.get(key, {}), dict):
             raise AxesFileError(f"{where}: {key!r} must be an object.")
+    alpha_unit = entry.get("alpha_unit", ALPHA_UNIT)
+    if not isinstance(alpha_unit, str) or not alpha_unit.strip():
+        raise AxesFileError(f"{where}: 'alpha_unit' must be a non-empty string (what one step of "
+                            f"alpha is, e.g. {ALPHA_UNIT!r}), got {alpha_unit!r}.")
     pattern = None
     if "pattern" in entry:
         data = entry["pattern"]
@@ -399,7 +437,7 @@ def _read_axis(entry: Any, i: int, path: Path, components: np.ndarray) -> Axis:
                 intercept=float(entry["intercept"]),
                 direction=_number_list(entry["direction"], f"{where}: 'direction'"),
                 sd=float(entry["sd"]), metrics=metrics, description=entry["description"],
-                prediction=prediction, pattern=pattern)
+                prediction=prediction, pattern=pattern, alpha_unit=alpha_unit)
     _check_axis_against_space(axis, components, where)
     return axis
 
@@ -551,7 +589,8 @@ def synthesize(source: AxesDocument | EigenwalkerSpace | Path | str, alphas: Map
     source : AxesDocument, path of an axes.json file, or EigenwalkerSpace
         Where the axes and the mean walker come from. With an EigenwalkerSpace, pass ``axes``.
     alphas : mapping of str to float
-        Position along each named axis in population SDs (e.g. ``{"sex": 3, "happy": -1}``).
+        Position along each named axis in population SDs, or in its ``alpha_unit`` (e.g.
+        ``{"sex": 3, "happy": -1}``).
     axes : sequence of Axis, optional
         The axes, when ``source`` is a space.
     base : ndarray, shape (226,), optional
@@ -587,10 +626,11 @@ def synthesize(source: AxesDocument | EigenwalkerSpace | Path | str, alphas: Map
     return walker
 
 
-def leading_changes(description: Mapping, alpha: float, n: int = 3) -> str:
+def leading_changes(description: Mapping, alpha: float, n: int = 3, *, unit: str = "SD") -> str:
     """The ``n`` described features that change most along a direction, at the end of the
     description on the side of ``alpha``, each against the mean walker and in between-walker SDs:
-    ``at +3 SD: Lateral sway of the pelvis 31.6 mm (mean 25.0; +2.3 walker SD), …``.
+    ``at +3 SD: Lateral sway of the pelvis 31.6 mm (mean 25.0; +2.3 walker SD), …``; ``unit`` is
+    how α's unit is written (:attr:`Axis.alpha_word`).
 
     Changes are ranked by the difference between the description's two ends over the feature's
     between-walker SD; phases and features without that SD are left out. '' when the description
@@ -618,4 +658,4 @@ def leading_changes(description: Mapping, alpha: float, n: int = 3) -> str:
              f"(mean {shown(values[middle])}; "
              f"{(values[end] - values[middle]) / sd:+.1f} walker SD)"
              for _, f, values, sd in ranked[:n]]
-    return f"at {alphas[end]:+g} SD: " + "; ".join(parts)
+    return f"at {alphas[end]:+g} {unit}: " + "; ".join(parts)

@@ -137,8 +137,15 @@ def _render_vector(args: argparse.Namespace) -> tuple[np.ndarray, str]:
             raise CommandError(f"--axis: {err.args[0]}") from None
         except ValueError as err:
             raise CommandError(f"--direction {args.direction}: {err}") from None
+        axis = document[args.axis]
         along = "" if args.direction == "filter" else " along its pattern"
-        return vector, f"axis {args.axis}{along}, {args.alpha:+g} SD"
+        span = axis.training_range(args.direction)
+        if span is not None and not span[0] <= args.alpha <= span[1]:
+            what = "discriminant" if args.direction == "filter" else "pattern"
+            logger.warning("--alpha %+g lies beyond every training walker along the %s of %s "
+                           "(they lie from %+.2f to %+.2f %s): this walker extrapolates the "
+                           "linear model.", args.alpha, what, args.axis, *span, axis.alpha_word)
+        return vector, f"axis {args.axis}{along}, {args.alpha:+g} {axis.alpha_word}"
     if args.axis is not None:
         raise CommandError("--axis needs --axes AXES_JSON.")
     if args.direction != "filter":
@@ -217,15 +224,17 @@ def _print_axis_changes(args: argparse.Namespace) -> None:
     gait frequency is not read as what the axis is about."""
     from .axes import leading_changes, read_axes
 
-    axis = next(a for a in read_axes(args.axes).axes if a.name == args.axis)
+    axis = read_axes(args.axes)[args.axis]
     description = (axis.description if args.direction == "filter" or axis.pattern is None
                    else axis.pattern.description)
     what = "the discriminant" if args.direction == "filter" else "the pattern"
-    changes = leading_changes(description or {}, args.alpha)
+    changes = leading_changes(description or {}, args.alpha, unit=axis.alpha_word)
     if changes:
         print(f"largest changes along {what} of {args.axis}, {changes}")
-    print(f"(every feature, along the discriminant and along the pattern, which can disagree: "
-          f"the {args.axis} axis's 'in words' tables in the analysis's report.html)")
+    report = Path(args.axes).with_name("report.html")  # beside the axes of an 'analysis run'
+    if report.is_file():
+        print(f"(every feature, along the discriminant and along the pattern, which can disagree: "
+              f"the {args.axis} axis's 'in words' tables in {report})")
 
 
 def cmd_viewer(args: argparse.Namespace) -> int:
@@ -531,7 +540,8 @@ def build_parser(prog: str = "python -m stimuli") -> argparse.ArgumentParser:
     source.add_argument("--component", type=int, metavar="K",
                         help="with --space: draw eigenwalker K (1-based) instead of the mean")
     source.add_argument("--alpha", type=float, default=3.0, metavar="SD",
-                        help="with --component or --axis: position along it in SD (default 3)")
+                        help="with --component or --axis: position along it in SD, or in the "
+                             "axis's own unit (BMWalker.js units for imported axes); default 3")
     source.add_argument("--vector", metavar="JSON", help="a walker-vector JSON file")
     source.add_argument("--axes", metavar="AXES_JSON",
                         help="axes.json from 'eigenwalkers analyse' (the mean walker, or with "

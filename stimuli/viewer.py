@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .axes import read_axes
+from .axes import ALPHA_UNIT, read_axes
 from .files import write_text
 from .skeleton import BONE_INDEX, JOINTS
 from .space import SPACE_TOLERANCE, EigenwalkerSpace
@@ -34,8 +34,6 @@ WALKER_JS = Path(__file__).with_name("walker.js")
 """The posture and projection code in JavaScript, shared by the viewer and the online study."""
 PLACEHOLDER = "/*MODEL_JSON*/"
 WALKER_PLACEHOLDER = "/*WALKER_JS*/"
-ALPHA_UNIT = "population SD"
-"""What α counts on an axis's slider unless the axis says otherwise (``alpha_unit``)."""
 LAYOUT = ("p0, p1 (sin wt), p2 (cos wt), p3 (sin 2wt), p4 (cos 2wt): 15 joints x (x, y, z) mm each; "
           "then omega_scale * omega (rad/s)")
 
@@ -121,7 +119,8 @@ def axis_slider(axis) -> dict:
     """Slider label and hint of a :class:`stimuli.axes.Axis`: what + means, and how well it predicts:
     the analysis's headline figure with its name and permutation p-value
     (:meth:`stimuli.records.AxisMetrics.headline_text`: leave-one-subject-out when it was grouped),
-    and why the axis has no reliable signal if it has none."""
+    why the axis has no reliable signal if it has none, and where the training walkers lie along
+    it (:meth:`stimuli.axes.Axis.training_range`; beyond that a walker extrapolates)."""
     metrics = axis.metrics
     if axis.name == "sex":
         label, sign = "sex", "+ = more male"
@@ -141,8 +140,16 @@ def axis_slider(axis) -> dict:
     if axis.pattern is not None:
         parts.append(f"cos(filter, pattern) = {axis.pattern.cosine:.2f}")
         pattern = {"direction": axis.pattern.direction, "sd": axis.pattern.sd}
+    ranges = []
+    for where, direction in (("", "filter"), ("along the pattern ", "pattern")):
+        span = axis.training_range(direction)
+        if span is not None:
+            ranges.append(f"{where}{span[0]:+.1f} to {span[1]:+.1f} {axis.alpha_word}")
+    if ranges:
+        parts.append("training walkers " + ranges[0] + "".join(f" ({r})" for r in ranges[1:]))
     return {"name": axis.name, "label": label, "hint": " · ".join(parts),
-            "direction": axis.direction, "sd": axis.sd, "pattern": pattern}
+            "direction": axis.direction, "sd": axis.sd, "pattern": pattern,
+            "alpha_unit": axis.alpha_unit}
 
 
 def is_viewer_page(path: Path | str) -> bool:

@@ -234,7 +234,8 @@ def test_render_along_an_axis(analysed, tmp_path, capsys):
     assert "axis sex, -3 SD" in printed
     # Not only the gait frequency: the features that change most, in between-walker SDs.
     assert "largest changes along the discriminant of sex, at -3 SD: " in printed
-    assert printed.count("walker SD)") == 3 and "in the analysis's report.html" in printed
+    assert printed.count("walker SD)") == 3
+    assert f"'in words' tables in {analysed[0] / 'report.html'})" in printed
     assert stimuli_main(["render", "--axes", axes, "--out", str(tmp_path / "mean.png")]) == 0
     assert stimuli_main(["render", "--axes", axes, "--axis", "tall", "--out",
                          str(tmp_path / "x.png")]) == 1
@@ -266,6 +267,26 @@ def test_render_along_an_axis(analysed, tmp_path, capsys):
     assert "error: --direction pattern: The axis 'sex' has no pattern: a pattern is computed" in err
     assert "or move along the filter (direction='filter', --direction filter)." in err
     assert not (tmp_path / "old.png").exists()
+
+
+def test_render_notes_an_alpha_beyond_the_training_walkers(analysed, tmp_path, capsys, caplog):
+    """axes.json records the training walkers' range of α along each direction; an α beyond it is
+    noted with that range (the walker extrapolates), one within it is not."""
+    axes = str(analysed[0] / "axes.json")
+    sex = read_axes(axes)["sex"]
+    for direction, what in (("filter", "discriminant"), ("pattern", "pattern")):
+        low, high = sex.training_range(direction)
+        for alpha, beyond in ((high + 0.5, True), (low - 0.5, True), (0.5 * (low + high), False)):
+            caplog.clear()
+            assert stimuli_main(["render", "--axes", axes, "--axis", "sex", "--alpha", str(alpha),
+                                 "--direction", direction, "--overwrite",
+                                 "--out", str(tmp_path / "a.png")]) == 0
+            assert f"{alpha:+g} SD" in capsys.readouterr().out
+            note = (f"--alpha {alpha:+g} lies beyond every training walker along the {what} of "
+                    f"sex (they lie from {low:+.2f} to {high:+.2f} SD): this walker extrapolates "
+                    "the linear model.")
+            assert (note in caplog.text) == beyond, (direction, alpha, caplog.text)
+            assert ("extrapolates" in caplog.text) == beyond
 
 
 # ----------------------------------------------------------------------------------------------

@@ -94,6 +94,26 @@ def test_write_refuses_to_overwrite_and_bad_axes(written, space, tmp_path):
         write_axes(tmp_path / "d.json", space, [])
 
 
+def test_alpha_unit_and_training_range(space, tmp_path):
+    """An axis says what α counts (population SD unless it says otherwise, as BMWalker.js's axes
+    do); its description may hold the training walkers' range of α (``analysis run``)."""
+    ours = _axis(space, "happy", [1, 0, 0, 2, 0])
+    ours.description["training_range"] = [-2.25, 1.75]
+    lab = _axis(space, "sex", [0, -1, 1, 0, 0.5])
+    lab.alpha_unit = "BMWalker.js units"
+    document = read_axes(write_axes(tmp_path / "axes.json", space, [ours, lab]))
+    entries = json.loads((tmp_path / "axes.json").read_text())["axes"]
+    assert "alpha_unit" not in entries[0] and entries[1]["alpha_unit"] == "BMWalker.js units"
+    happy, sex = document["happy"], document["sex"]
+    assert (happy.alpha_unit, happy.alpha_word) == ("population SD", "SD")
+    assert (sex.alpha_unit, sex.alpha_word) == ("BMWalker.js units", "BMWalker.js units")
+    assert happy.training_range() == (-2.25, 1.75)
+    assert happy.training_range("pattern") is None  # no pattern
+    assert sex.training_range() is None
+    with pytest.raises(ValueError, match="direction"):
+        happy.training_range("sideways")
+
+
 def _edit(path, change):
     document = json.loads(path.read_text())
     change(document)
@@ -132,6 +152,8 @@ def _set_axis(key, value):
     (_set_axis("name", ""), r"axes\[1\]: 'name' must be a non-empty string"),
     (_set_axis("name", "happy"), "the axis name 'happy' appears more than once"),
     (_set_axis("metrics", []), r"'metrics' must be an object"),
+    (_set_axis("alpha_unit", ""), r"axes\[1\] \('sex'\): 'alpha_unit' must be a non-empty string "
+                                  r"\(what one step of alpha is, e.g. 'population SD'\), got ''"),
     (_unit_error, r"axes\[0\] \('happy'\): 'direction' has length 2; it must be a unit vector"),
     (lambda d: d["axes"][0]["coefficients"].__setitem__(0, 5.0),
      r"axes\[0\] \('happy'\): 'direction' differs from V cᵀ/\|V cᵀ\|"),

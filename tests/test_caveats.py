@@ -165,6 +165,8 @@ def test_leading_changes_rank_by_walker_sd():
     assert leading_changes(description, -1.0, n=1) == "at -3 SD: Sway 20.0 mm (mean 25.0; " \
                                                        "-2.5 walker SD)"
     assert leading_changes(description, 0.0) == "" and leading_changes({}, 1.0) == ""
+    assert leading_changes(description, 1.0, n=1, unit="BMWalker.js units").startswith(
+        "at +3 BMWalker.js units: Sway 31.0 mm")
 
 
 def test_predictions_far_outside_the_observed_values_are_noted():

@@ -166,8 +166,24 @@ def test_command_writes_viewer_walkers_and_licence(made_up, tmp_path, capsys):
     walker = walkers["bml_happy_p2"]
     frequency = split_vector(synthesize(document, {"happy": 2}))[1]
     assert walker.n_frames == round(10 * 120 / frequency)
-    assert main(["render", "--axes", str(out / "axes.json"), "--axis", "sex", "--alpha", "3",
+    assert document["sex"].alpha_unit == "BMWalker.js units"
+
+
+def test_render_says_what_alpha_counts(made_up, tmp_path, capsys, caplog):
+    """render of the lab's axes says α in the lab's unit, not in SD; it points to no report.html
+    (an import has none) and, as the lab's axes carry no training walkers, notes no range."""
+    _, _, arrays = made_up
+    path = tmp_path / "bml.json"
+    path.write_text(json.dumps(arrays))
+    out = tmp_path / "bml"
+    assert main(["import", "bmwalker", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["render", "--axes", str(out / "axes.json"), "--axis", "sex", "--alpha", "4",
                  "--out", str(tmp_path / "sex.png")]) == 0
+    printed = capsys.readouterr().out
+    assert "axis sex, +4 BMWalker.js units, azimuth 0°" in printed
+    assert "SD" not in printed and "report.html" not in printed
+    assert "training walker" not in caplog.text and "extrapolates" not in caplog.text
 
 
 def _write(tmp_path, arrays, name="bml.json"):

@@ -244,6 +244,27 @@ def test_viewer_command_with_axes(tmp_path, small_set_dir, space, capsys):
     assert "exists; choose a new file name" in capsys.readouterr().err
 
 
+def test_slider_hint_gives_the_training_walkers_range(space):
+    """Where the training walkers lie along the axis (beyond it a walker extrapolates), along the
+    discriminant and the pattern, in the axis's unit; nothing for axes without that range."""
+    from stimuli.axes import Axis, AxisPattern
+    from stimuli.viewer import axis_slider
+
+    c = np.ones(space.n_components_)
+    direction = space.components_.T @ c / np.linalg.norm(c)
+    axis = Axis(name="happy", kind="rating", target="", unit="rating", coefficients=c,
+                intercept=0.0, direction=direction, sd=9.0,
+                description={"training_range": [-2.14, 2.46]},
+                pattern=AxisPattern(c, direction, 9.0, 1.0, {"training_range": [-1.88, 2.01]}))
+    slider = axis_slider(axis)
+    assert slider["hint"].endswith("· training walkers -2.1 to +2.5 SD (along the pattern -1.9 "
+                                   "to +2.0 SD)")
+    assert slider["alpha_unit"] == "population SD"
+    axis.pattern, axis.description, axis.alpha_unit = None, {}, "BMWalker.js units"
+    slider = axis_slider(axis)
+    assert "training walkers" not in slider["hint"] and slider["alpha_unit"] == "BMWalker.js units"
+
+
 def test_viewer_refuses_axes_of_another_space(tmp_path, small_set_dir, capsys):
     from stimuli.cli import main
     from stimuli.testing import example_walker_set

@@ -66,6 +66,8 @@ N_BLOCKS = 5
 BLOCK = 46
 RATE_HZ = 120.0
 """The lab's frame rate: the period in block 0 is in frames at this rate."""
+ALPHA_UNIT = "BMWalker.js units"
+"""What α counts on the lab's axes (their ``alpha_unit`` and ``unit``): its attribute values."""
 
 ARRAYS = ("mean_walker", "body_structure_axis", "weight_axis", "nervous_axis", "happy_axis")
 """The five arrays, by the names of a JSON file."""
@@ -329,10 +331,10 @@ def bmwalker_axes(model: BMWalkerModel):
         length = float(np.linalg.norm(vector))
         coefficients = components @ vector
         axes.append(Axis(
-            name=name, kind="attribute", target=AXIS_TARGETS[name], unit="BMWalker.js units",
+            name=name, kind="attribute", target=AXIS_TARGETS[name], unit=ALPHA_UNIT,
             coefficients=coefficients, intercept=0.0,
             direction=components.T @ coefficients / float(np.linalg.norm(coefficients)),
-            sd=length,
+            sd=length, alpha_unit=ALPHA_UNIT,
             description={"source": CREDIT, "licence": LICENCE,
                          "sd": "the length of the lab's axis vector: alpha is the attribute value "
                                "of BMWalker.js (its sliders go from -6 to +6)"}))
@@ -381,7 +383,7 @@ def write_bmwalker(model: BMWalkerModel, out: Path | str, *, alphas: tuple[float
     written.append(write_text(out / "axes.json",
                               json.dumps(document, indent=1, allow_nan=False) + "\n"))
     sliders = [{"name": a.name, "label": a.name, "hint": a.target, "direction": a.direction,
-                "sd": a.sd, "alpha_unit": "BMWalker.js units"} for a in axes]
+                "sd": a.sd, "alpha_unit": a.alpha_unit} for a in axes]
     page = viewer_model(model.mean, sliders, title="BioMotion Lab walker (BMWalker.js)",
                         source=f"BMWalker.js mean walker and axes, {LICENCE}")
     written.append(write_text(out / "viewer.html", render_page(page)))
