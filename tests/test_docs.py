@@ -7,6 +7,7 @@ after a format changes on purpose, ``python tests/test_docs.py --write`` writes 
 
 from __future__ import annotations
 
+import inspect
 import re
 import sys
 from dataclasses import fields
@@ -20,14 +21,15 @@ BLOCK = re.compile(r"(<!-- generated: (?P<name>[a-z-]+) -->\n)(?P<body>.*?)(<!--
 
 def _attributes(cls) -> dict[str, tuple[str, str]]:
     """``name: (type, description)`` from a numpydoc ``Attributes`` section."""
-    text = (cls.__doc__ or "").split("Attributes\n    ----------\n", 1)[1]
+    # cleandoc: Python 3.13 strips a docstring's indentation when compiling it, 3.11 and 3.12 not
+    text = inspect.cleandoc(cls.__doc__ or "").split("Attributes\n----------\n", 1)[1]
     out, name = {}, None
     for line in text.splitlines():
-        entry = re.match(r"^    (\w+) : (.+)$", line)
+        entry = re.match(r"^(\w+) : (.+)$", line)
         if entry:
             name = entry[1]
             out[name] = (entry[2], "")
-        elif name and line.startswith("        "):
+        elif name and line.startswith("    "):
             kind, words = out[name]
             out[name] = (kind, f"{words} {line.strip()}".strip())
         elif line.strip():

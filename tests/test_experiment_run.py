@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import re
@@ -477,8 +478,10 @@ def test_os_errors_are_reported_without_a_traceback(study, tmp_path, capsys, mon
 
 
 @pytest.mark.parametrize("display, detail", [
-    (None, "DISPLAY is not set"),
-    (":4321", "cannot connect to the display ':4321'"),
+    (None, "DISPLAY is not set"),  # said before PsychoPy is imported
+    pytest.param(":4321", "cannot connect to the display ':4321'", marks=pytest.mark.skipif(
+        importlib.util.find_spec("psychopy") is None,
+        reason="a display that cannot be reached is found by PsychoPy, not installed here")),
 ])
 def test_window_without_a_display_says_what_to_do(study, tmp_path, display, detail):
     walkers, schedule = study

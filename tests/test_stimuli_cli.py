@@ -101,7 +101,7 @@ def test_render_mean_and_component(tmp_path, fitted, capsys):
 def test_render_vector_file(tmp_path, capsys):
     path = write_walker_vector(tmp_path / "v.json", make_vector(example_coefficients(), 1.0),
                                label="planted")
-    assert main(["render", "--vector", str(path), "--out", str(tmp_path / "v.mp4"),
+    assert main(["render", "--vector", str(path), "--out", str(tmp_path / "v.gif"),
                  "--duration", "0.4", "--scramble", "3", "--inverted"]) == 0
     assert "planted, scrambled" in capsys.readouterr().out
 
