@@ -364,10 +364,10 @@ _PARSED_SIZE = [0]
 PARSED_CACHE_BYTES = 256 * 2**20
 """Trajectories already read and checked are kept (by the hash of the file's bytes) up to this
 many bytes of arrays, so that reading a set again in one process (the demo's commands) is cheap.
-The least recently used go first; :func:`read_walker_set` keeps no more than the first walker of
+The least recently used go first. :func:`read_walker_set` keeps no more than the first walker of
 a set that would not fit (reading it again would find none of the others: each would have pushed
-out an earlier one), which saves hashing and copying them, and stops adding a set's walkers once
-they fill the cache."""
+out an earlier one), and keeps a set's walkers only while they fit beside each other, so that a
+second read finds those it kept; the others are neither hashed nor copied."""
 
 
 def _content_key(raw: bytes) -> bytes:
@@ -377,11 +377,13 @@ def _content_key(raw: bytes) -> bytes:
 
 
 def read_trajectory(path: Path | str, walker_id: str | None = None, *,
-                    cache: bool = True) -> Walker:
+                    cache: bool = True, room: int | None = None) -> Walker:
     """Read and check one trajectory file.
 
     A file whose bytes were read and checked before in this process is not parsed again (unless
-    ``cache`` is false); the walker returned holds copies.
+    ``cache`` is false); the walker returned holds copies. A file parsed anew is kept for next
+    time if its arrays take at most ``room`` bytes (default: the whole cache,
+    :data:`PARSED_CACHE_BYTES`).
 
     A file in the layout :func:`write_walker_set` writes is parsed by a quicker route
     (:func:`_plain_values`); any other file, and every damaged one, by the checked reader
@@ -431,7 +433,7 @@ def read_trajectory(path: Path | str, walker_id: str | None = None, *,
     positions = values[:, 1:].reshape(-1, N_JOINTS, 3)
     walker = Walker(walker_id, values[:, 0], positions)
     _warn_if_implausible(walker, path)
-    if key is not None:
+    if key is not None and _array_bytes(walker) <= (PARSED_CACHE_BYTES if room is None else room):
         _PARSED[key] = (walker.time_s.copy(), walker.positions.copy())
         _PARSED_SIZE[0] += _array_bytes(walker)
         while _PARSED_SIZE[0] > PARSED_CACHE_BYTES:
@@ -614,14 +616,19 @@ def read_walker_set(path: Path | str, *, lazy: bool = False) -> WalkerSet:
     if lazy:
         return WalkerSet.from_files(attributes, files, path=folder)
     walkers: list[Walker] = []
-    cache, read = True, 0
+    cache, held = True, 0  # held: bytes of this set's walkers in the cache
     for wid, traj_path in files.items():
-        walkers.append(read_trajectory(traj_path, wid, cache=cache))
-        read += _array_bytes(walkers[-1])
-        # A set too large for the cache would find none of it there again: judged first by the
-        # first walker's size, then by what was read, should the later walkers be longer.
-        cache = cache and read <= PARSED_CACHE_BYTES and (
-            len(walkers) > 1 or len(files) * read <= PARSED_CACHE_BYTES)
+        room = PARSED_CACHE_BYTES - held
+        walkers.append(read_trajectory(traj_path, wid, cache=cache, room=room))
+        size = _array_bytes(walkers[-1])
+        # A set too large for the cache would find none of it there again (each walker would push
+        # out an earlier one): judged first by the first walker's size, then, should the later
+        # walkers be longer, by the first that does not fit beside those kept, after which none
+        # is hashed or kept.
+        if cache and size <= room and (held or len(files) * size <= PARSED_CACHE_BYTES):
+            held += size
+        else:
+            cache = False
     logger.info("Read %d walkers from %s", len(walkers), folder)
     return WalkerSet(attributes, walkers, path=folder)
 

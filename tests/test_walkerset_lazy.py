@@ -87,10 +87,11 @@ def test_a_set_too_large_for_the_cache_keeps_only_its_first_walker_there(tmp_pat
         np.testing.assert_array_equal(a.positions, b.positions)
 
 
-def test_a_set_whose_first_walker_is_short_stops_filling_the_cache_once_full(tmp_path, small_set,
+def test_a_set_whose_first_walker_is_short_keeps_what_fits_for_the_next_read(tmp_path, small_set,
                                                                             monkeypatch):
-    """The first walker says 8 would fit, but the later ones are four times longer: the set's
-    walkers go into the cache until they fill it, and the rest are neither hashed nor kept."""
+    """The first walker says 8 would fit, but the later ones are four times longer: the walkers
+    that fit beside each other are kept, the first that does not is not (it would push out
+    those before it) and no later one is hashed or kept, so a second read finds the three kept."""
     import stimuli.walkerset as walkerset
 
     walkers = list(small_set)
@@ -104,13 +105,18 @@ def test_a_set_whose_first_walker_is_short_stops_filling_the_cache_once_full(tmp
     limit = sizes[0] + sizes[1] + sizes[2] + sizes[3] // 2  # 8 short ones would fit; 3 fit
     assert 8 * sizes[0] <= limit
     monkeypatch.setattr(walkerset, "PARSED_CACHE_BYTES", limit)
-    read = read_walker_set(folder)
-    # The fourth walker filled the cache, pushing out the first two; the four after it were
-    # left out (without the check, each would have pushed out one before it).
-    kept = [positions for _, positions in walkerset._PARSED.values()]
-    assert len(kept) == 2 and walkerset._PARSED_SIZE[0] <= limit
-    as_read = list(read)  # the file's rounded values
-    np.testing.assert_array_equal(kept[0], as_read[2].positions)
-    np.testing.assert_array_equal(kept[1], as_read[3].positions)
-    for a, b in zip(as_read, [short, *longer]):
-        np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=5e-4)
+    parsed, hashed = [], []
+    monkeypatch.setattr(walkerset, "_plain_values",
+                        lambda path, raw, plain=walkerset._plain_values:
+                        parsed.append(path.name) or plain(path, raw))
+    monkeypatch.setattr(walkerset, "_content_key",
+                        lambda raw, key=walkerset._content_key: hashed.append(1) or key(raw))
+    first = read_walker_set(folder)
+    assert len(parsed) == 8 and len(hashed) == 4  # the fourth was hashed, found too long
+    assert walkerset._PARSED_SIZE[0] == sum(sizes[:3]) <= limit
+    parsed.clear()
+    again = read_walker_set(folder)
+    assert parsed == [f"w{k:03d}.csv" for k in range(4, 9)]  # the first three came from the cache
+    for a, b, c in zip(first, again, [short, *longer]):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_allclose(a.positions, c.positions, rtol=0, atol=5e-4)  # as written
