@@ -77,14 +77,19 @@ def _boxcox_slope(lam: float, logs: np.ndarray) -> float:
     u = lam * logs
     small = np.abs(u) < 0.1
     safe = np.where(small, 1.0, u)
-    series = np.zeros_like(u)
-    for j in range(13, 1, -1):  # (j − 1)/j! u^(j−2), by Horner's rule
-        series = series * u + (j - 1) / math.factorial(j)
-    g = np.where(small, series, (safe * np.exp(safe) - np.expm1(safe)) / (safe * safe))
+    g = np.where(small, _slope_series(u), (safe * np.exp(safe) - np.expm1(safe)) / (safe * safe))
     y = logs * np.where(small, 1.0 + u * _expm1_series(u), np.expm1(safe) / safe)
     dy = logs * logs * g
     y = y - y.mean()
     return float(logs.sum() - logs.size * np.dot(y, dy - dy.mean()) / np.dot(y, y))
+
+
+def _slope_series(u: np.ndarray) -> np.ndarray:
+    """(u eᵘ − expm1(u))/u² = Σ (j − 1)/j! u^(j−2) = 1/2 + u/3 + u²/8 + …, for |u| < 0.1."""
+    out = np.zeros_like(u)
+    for j in range(13, 1, -1):  # by Horner's rule
+        out = out * u + (j - 1) / math.factorial(j)
+    return out
 
 
 def _expm1_series(u: np.ndarray) -> np.ndarray:

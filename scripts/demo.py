@@ -23,25 +23,17 @@ ROOT = Path(__file__).resolve().parents[1]
 SCALES = "happy:sad,nervous:relaxed"
 
 
-def _echo(args: tuple[str, ...]) -> str:
-    shown = [str(Path(a).relative_to(ROOT)) if a.startswith(str(ROOT)) else a for a in args]
-    return "\n$ eigenwalkers " + " ".join(shown)
-
-
-def _check(status: int) -> None:
-    if status:
-        sys.exit(f"demo: the command above failed with exit status {status}")
-
-
 def run(*args: str) -> None:
     """Run one ``eigenwalkers`` command here, in this process, echoing it, and stop the demo if
     it fails."""
     from eigenwalkers.cli import main as eigenwalkers
 
-    print(_echo(args), flush=True)
+    shown = [str(Path(a).relative_to(ROOT)) if a.startswith(str(ROOT)) else a for a in args]
+    print("\n$ eigenwalkers " + " ".join(shown), flush=True)
     status = eigenwalkers(list(args))
     sys.stdout.flush()
-    _check(status)
+    if status:
+        sys.exit(f"demo: the command above failed with exit status {status}")
 
 
 def _rows(path: Path) -> list[dict]:

@@ -300,8 +300,8 @@ def import_results(results: Sequence[Path | str], schedule: Sequence[ScheduleRow
         Nothing to import, or a session file exists.
     """
     checksums = walker_set_checksums(walker_set, set_dir)
-    study_id = compute_study_id(schedule, settings, checksums)
-    study_id_of = partial(compute_study_id, schedule, settings, checksums)  # with another version
+    study_id_of = partial(compute_study_id, schedule, settings, checksums)  # by software version
+    study_id = study_id_of()  # this install's
     n_buttons = settings.buttons.n_buttons
     sessions: dict[tuple[str, int], _Session] = {}
     participants: dict[str, dict[str, Path | str]] = {}  # observer: Prolific ID -> first file
